@@ -1,0 +1,1 @@
+//! Trainer: see the crate description. (Filled in by the trainer issue.)
