@@ -1,0 +1,3 @@
+pub mod morph;
+pub mod stats;
+pub use stats::{FrameStats, Summary, frame_stats, summarise};
