@@ -18,6 +18,13 @@ use headpose_core::{Convention, DepthImage, EulerDeg, HeadPose, Intrinsics};
 use crate::error::{DepthBinError, Error, Result};
 use crate::numfmt::fmt_g;
 
+pub mod dataset;
+
+pub use dataset::{
+    BiwiDataset, BiwiFrame, BiwiLayout, BiwiOptions, BiwiSample, BiwiSequence, PoseSource, Skipped,
+    Split, TEST_SEQUENCES, protocol_split, validation_split,
+};
+
 /// Largest image side accepted in a `depth.bin` or `.cal` (the same bound as
 /// [`Intrinsics::validate`]).
 pub const MAX_SIDE: i32 = 8192;
@@ -561,7 +568,11 @@ mod tests {
         // Header only.
         assert!(matches!(
             kind(parse_depth_bin(&header(2, 2), p())),
-            DepthBinError::Truncated { run: 0, offset: 8, .. }
+            DepthBinError::Truncated {
+                run: 0,
+                offset: 8,
+                ..
+            }
         ));
         // Overflow.
         let mut b = header(2, 2);
@@ -592,7 +603,11 @@ mod tests {
         b.truncate(b.len() - 1);
         assert!(matches!(
             kind(parse_depth_bin(&b, p())),
-            DepthBinError::Truncated { run: 0, need: 8, .. }
+            DepthBinError::Truncated {
+                run: 0,
+                need: 8,
+                ..
+            }
         ));
         // Trailing bytes.
         let mut b = header(2, 2);

@@ -78,7 +78,9 @@ pub enum DepthBinError {
         len: usize,
         what: &'static str,
     },
-    #[error("run {run} at offset {offset} has a negative count (n_empty {n_empty}, n_full {n_full})")]
+    #[error(
+        "run {run} at offset {offset} has a negative count (n_empty {n_empty}, n_full {n_full})"
+    )]
     NegativeCount {
         run: usize,
         offset: usize,

@@ -2,14 +2,89 @@
 //!
 //! - [`biwi`]: the Biwi Kinect Head Pose file formats (`frame_*_depth.bin`, `depth.cal`,
 //!   `frame_*_pose.txt`, `frame_*_pose.bin`), byte-compatible writers for them, and the
-//!   dataset layout (`hpdb/NN/`, `faces_0/NN/`, a single folder of frames).
+//!   dataset layout (`hpdb/NN/`, `faces_0/NN/`, a single folder of frames) with the evaluation
+//!   protocol (test sequences 11 and 12, validation split by sequence);
+//! - [`ict3dhp`]: ICT-3DHP (`NN/depthAligned/*.png`, `NN/polhemusNorm.csv`) and the
+//!   first-frame-relative metric of its authors' scripts;
+//! - [`export`]: writing generated frames in both layouts, so that the real-data code paths run
+//!   end to end on generated data.
 //!
 //! Every parser is strict (a clear [`Error`] naming the file, never a panic, whatever the
 //! bytes) and every writer produces what its parser reads back. Formats and test vectors are in
-//! `shared/reference/datasets.md` §1 and §4.
+//! `shared/reference/datasets.md` §1, §2 and §4. Frames of both datasets convert to the project's
+//! [`headpose_core::FrameLabel`] plus a [`headpose_core::DepthImage`], so the trainer can treat
+//! real data like generated data.
 
 pub mod biwi;
 pub mod error;
+pub mod export;
+pub mod ict3dhp;
 mod numfmt;
 
+use std::path::{Path, PathBuf};
+
+use headpose_core::{Convention, FrameLabel, HeadPose, Intrinsics};
+
 pub use error::{DepthBinError, Error, Result};
+pub use numfmt::fmt_g;
+
+/// A project label for a real frame: angles in the project convention computed from the matrix,
+/// `seed` 0, no sensor parameters. `center_px` is the pinhole projection of the centre (zero if
+/// the centre is not in front of the camera).
+pub(crate) fn label_for(
+    id: u64,
+    file: String,
+    pose: &HeadPose,
+    intrinsics: Intrinsics,
+    mesh: String,
+    identity: u32,
+) -> FrameLabel {
+    let e = Convention::PROJECT.from_matrix(&pose.rotation);
+    let px = intrinsics.project(pose.center).unwrap_or_default();
+    FrameLabel {
+        id,
+        file,
+        pitch: e.pitch,
+        yaw: e.yaw,
+        roll: e.roll,
+        convention: Convention::PROJECT,
+        rotation: pose.rotation_rows(),
+        center_mm: pose.center.to_array(),
+        center_px: px.to_array(),
+        intrinsics,
+        mesh,
+        identity,
+        seed: 0,
+        exr: None,
+        sensor: serde_json::Value::Null,
+        expressions: Vec::new(),
+    }
+}
+
+/// `path` relative to `root` where it is inside it, with `/` separators.
+pub(crate) fn relative_file(path: &Path, root: &Path) -> String {
+    path.strip_prefix(root)
+        .unwrap_or(path)
+        .to_string_lossy()
+        .replace('\\', "/")
+}
+
+/// Entries of a folder, sorted by name: (name, path, is a folder).
+pub(crate) fn list_dir(dir: &Path) -> Result<Vec<(String, PathBuf, bool)>> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))? {
+        let e = e.map_err(|e| Error::io(dir, e))?;
+        let path = e.path();
+        let is_dir = path.is_dir();
+        out.push((e.file_name().to_string_lossy().into_owned(), path, is_dir));
+    }
+    out.sort();
+    Ok(out)
+}
+
+/// A folder name made only of (at most 4) digits, as a number: `07` -> 7.
+pub(crate) fn digits_name(name: &str) -> Option<u32> {
+    (!name.is_empty() && name.len() <= 4 && name.bytes().all(|b| b.is_ascii_digit()))
+        .then(|| name.parse().ok())
+        .flatten()
+}

@@ -13,8 +13,8 @@ use headpose_realdata::biwi::{
 
 /// `../shared/fixtures/biwi/fanelli_demo`, or `None` (with a message) where it is absent.
 fn fixture_dir() -> Option<PathBuf> {
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../shared/fixtures/biwi/fanelli_demo");
+    let dir =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/fixtures/biwi/fanelli_demo");
     if dir.join("depth.cal").is_file() {
         Some(dir)
     } else {
@@ -250,7 +250,11 @@ fn pose_txt_vector_of_sequence_12_frame_3() {
             .zip(w)
             .all(|(a, b)| (a - b).abs() < 2e-3)
     };
-    assert!(close(pose.euler(), [0.405, 9.327, -6.394]), "{:?}", pose.euler());
+    assert!(
+        close(pose.euler(), [0.405, 9.327, -6.394]),
+        "{:?}",
+        pose.euler()
+    );
     assert!(close(
         Convention::DeepHeadPose.from_matrix(&pose.rotation),
         [-0.405, 9.327, -6.394]
