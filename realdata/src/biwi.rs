@@ -16,7 +16,6 @@ use headpose_core::pose::{from_rows, orthonormality_error, rows};
 use headpose_core::{Convention, DepthImage, EulerDeg, HeadPose, Intrinsics};
 
 use crate::error::{DepthBinError, Error, Result};
-use crate::numfmt::fmt_g;
 
 pub mod dataset;
 
@@ -379,15 +378,17 @@ pub fn parse_cal(text: &str, path: &Path) -> Result<Calibration> {
     })
 }
 
-/// Format a `.cal` exactly as the Biwi files: each number followed by a space, blocks separated
-/// by blank lines, the last line `W H` without a trailing space (datasets.md §1.4; byte-identical
-/// to the fixture's `depth.cal` for [`Intrinsics::KINECT_V1`]).
+/// Format a `.cal` as the Biwi files: each number followed by a space, blocks separated by blank
+/// lines, the last line `W H` without a trailing space (datasets.md §1.4; byte-identical to the
+/// fixture's `depth.cal` for [`Intrinsics::KINECT_V1`]). Numbers are written in the shortest form
+/// that reads back exactly, which is the originals' C++ `%g` form whenever a value has at most six
+/// significant digits (as all values in the original files do), and loses nothing otherwise.
 pub fn write_cal(cal: &Calibration) -> String {
     let k = &cal.intrinsics;
     let line = |vals: &[f64]| {
         let mut s = String::new();
         for v in vals {
-            s.push_str(&fmt_g(*v, 6));
+            s.push_str(&fmt_num(*v));
             s.push(' ');
         }
         s.push('\n');
@@ -410,6 +411,12 @@ pub fn write_cal(cal: &Calibration) -> String {
     s += "\n";
     s += &format!("{} {}\n", k.width, k.height);
     s
+}
+
+/// Shortest decimal that parses back to exactly `v` (no exponent, like C++ `%g` for the
+/// magnitudes found in these files).
+fn fmt_num(v: f64) -> String {
+    format!("{v}")
 }
 
 fn check_rotation(m: &DMat3) -> std::result::Result<(), String> {
@@ -463,12 +470,13 @@ pub fn parse_pose_txt(text: &str, path: &Path) -> Result<HeadPose> {
 }
 
 /// Format a `pose.txt` as the Biwi files: three rotation rows, a blank line, the centre; each
-/// number with six significant digits followed by a space.
+/// number followed by a space. Numbers are written in the shortest form that reads back exactly
+/// (the originals' six-significant-digit text for values read from an original file).
 pub fn write_pose_txt(pose: &HeadPose) -> String {
     let mut s = String::new();
     let mut line = |vals: &[f64]| {
         for v in vals {
-            s.push_str(&fmt_g(*v, 6));
+            s.push_str(&fmt_num(*v));
             s.push(' ');
         }
         s.push('\n');
