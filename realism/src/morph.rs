@@ -143,164 +143,112 @@ impl Mask {
         }
     }
 
-    /// Running-count filter with a `(2 rx + 1) x (2 ry + 1)` window, outside = 0. `erode` keeps a
-    /// pixel when the whole window is foreground, otherwise (dilation) when any of it is.
-    fn rect_filter(&self, r: Rect, erode: bool) -> Mask {
-        let (w, h) = (self.width, self.height);
-        // Horizontal pass into counts-then-threshold.
-        let mut tmp = Mask::new(w, h);
-        let full_x = (2 * r.rx + 1) as u32;
-        let mut pre = vec![0u32; w + 1];
-        for y in 0..h {
-            let row = &self.data[y * w..(y + 1) * w];
-            for x in 0..w {
-                pre[x + 1] = pre[x] + row[x] as u32;
-            }
-            let out = &mut tmp.data[y * w..(y + 1) * w];
-            for (x, o) in out.iter_mut().enumerate() {
-                let c = pre[(x + r.rx + 1).min(w)] - pre[x.saturating_sub(r.rx)];
-                *o = if erode { c == full_x } else { c > 0 } as u8;
-            }
-        }
-        if r.ry == 0 {
-            return tmp;
-        }
-        // Vertical pass with a running per-column count.
-        let mut out = Mask::new(w, h);
-        let full_y = (2 * r.ry + 1) as u32;
-        let mut cnt = vec![0u32; w];
-        // Window of row y is rows y-ry ..= y+ry; prime with rows 0..ry (the part of row 0's window).
-        for yy in 0..r.ry.min(h) {
-            for (c, &v) in cnt.iter_mut().zip(&tmp.data[yy * w..(yy + 1) * w]) {
-                *c += v as u32;
-            }
-        }
-        for y in 0..h {
-            let add = y + r.ry;
-            if add < h {
-                for (c, &v) in cnt.iter_mut().zip(&tmp.data[add * w..(add + 1) * w]) {
-                    *c += v as u32;
-                }
-            }
-            if y > r.ry {
-                let sub = y - r.ry - 1;
-                for (c, &v) in cnt.iter_mut().zip(&tmp.data[sub * w..(sub + 1) * w]) {
-                    *c -= v as u32;
-                }
-            }
-            let o = &mut out.data[y * w..(y + 1) * w];
-            for (o, &c) in o.iter_mut().zip(&cnt) {
-                *o = if erode { c == full_y } else { c > 0 } as u8;
-            }
-        }
-        out
-    }
-
+    /// Dilation (outside = 0) by the union of the rectangles.
     pub fn dilate(&self, se: &[Rect]) -> Mask {
-        let mut it = se.iter().map(|&r| self.rect_filter(r, false));
-        let first = it.next().expect("empty structuring element");
-        it.fold(first, |acc, m| acc.or(&m))
+        Bits::from_mask(self).dilate(se).to_mask()
     }
 
+    /// Erosion (outside = 0, as scipy's `border_value = 0`) by the union of the rectangles.
     pub fn erode(&self, se: &[Rect]) -> Mask {
-        let mut it = se.iter().map(|&r| self.rect_filter(r, true));
-        let first = it.next().expect("empty structuring element");
-        it.fold(first, |acc, m| acc.and(&m))
+        Bits::from_mask(self).erode(se).to_mask()
     }
 
     /// Dilation then erosion (scipy `binary_closing`).
     pub fn closing(&self, se: &[Rect]) -> Mask {
-        self.dilate(se).erode(se)
+        Bits::from_mask(self).dilate(se).erode(se).to_mask()
     }
 
     /// Erosion then dilation (scipy `binary_opening`).
     pub fn opening(&self, se: &[Rect]) -> Mask {
-        self.erode(se).dilate(se)
+        Bits::from_mask(self).erode(se).dilate(se).to_mask()
+    }
+
+    /// Opening then closing by the same element, in one go.
+    pub fn open_close(&self, se: &[Rect]) -> Mask {
+        Bits::from_mask(self)
+            .erode(se)
+            .dilate(se)
+            .dilate(se)
+            .erode(se)
+            .to_mask()
+    }
+
+    /// Horizontal runs of pixels equal to `value`, in raster order.
+    fn runs(&self, value: u8) -> Vec<Run> {
+        let mut runs = Vec::new();
+        for y in 0..self.height {
+            let row = &self.data[y * self.width..(y + 1) * self.width];
+            let mut x = 0;
+            while x < row.len() {
+                if row[x] != value {
+                    x += 1;
+                    continue;
+                }
+                let x0 = x;
+                while x < row.len() && row[x] == value {
+                    x += 1;
+                }
+                runs.push(Run { y, x0, x1: x });
+            }
+        }
+        runs
     }
 
     /// scipy `binary_fill_holes`: background not 4-connected to the image border becomes foreground.
     pub fn fill_holes(&self) -> Mask {
         let (w, h) = (self.width, self.height);
-        // reached[i] = background connected to the border.
-        let mut reached = vec![0u8; w * h];
-        let mut stack: Vec<usize> = Vec::new();
-        let mut seed = |i: usize, reached: &mut Vec<u8>, stack: &mut Vec<usize>| {
-            if self.data[i] == 0 && reached[i] == 0 {
-                reached[i] = 1;
-                stack.push(i);
-            }
-        };
-        for x in 0..w {
-            seed(x, &mut reached, &mut stack);
-            if h > 1 {
-                seed((h - 1) * w + x, &mut reached, &mut stack);
+        let runs = self.runs(0);
+        let mut uf = label_runs(&runs, false);
+        let mut open = vec![false; runs.len()];
+        for (i, r) in runs.iter().enumerate() {
+            if r.y == 0 || r.y + 1 == h || r.x0 == 0 || r.x1 == w {
+                let root = uf.find(i);
+                open[root] = true;
             }
         }
-        for y in 0..h {
-            seed(y * w, &mut reached, &mut stack);
-            if w > 1 {
-                seed(y * w + w - 1, &mut reached, &mut stack);
+        let mut out = self.clone();
+        for (i, r) in runs.iter().enumerate() {
+            if !open[uf.find(i)] {
+                out.data[r.y * w + r.x0..r.y * w + r.x1].fill(1);
             }
         }
-        while let Some(i) = stack.pop() {
-            let (x, y) = (i % w, i / w);
-            let mut visit = |j: usize| {
-                if self.data[j] == 0 && reached[j] == 0 {
-                    reached[j] = 1;
-                    stack.push(j);
-                }
-            };
-            if x > 0 {
-                visit(i - 1);
+        out
+    }
+
+    /// 8-connected components as runs: each run's component (0-based, numbered in raster order of
+    /// the component's first pixel) and the component sizes.
+    fn component_runs(&self) -> (Vec<Run>, Vec<usize>, Vec<usize>) {
+        let runs = self.runs(1);
+        let mut uf = label_runs(&runs, true);
+        let mut id_of_root = vec![usize::MAX; runs.len()];
+        let mut comp = Vec::with_capacity(runs.len());
+        let mut sizes = Vec::new();
+        for (i, r) in runs.iter().enumerate() {
+            let root = uf.find(i);
+            if id_of_root[root] == usize::MAX {
+                id_of_root[root] = sizes.len();
+                sizes.push(0);
             }
-            if x + 1 < w {
-                visit(i + 1);
-            }
-            if y > 0 {
-                visit(i - w);
-            }
-            if y + 1 < h {
-                visit(i + w);
-            }
+            let c = id_of_root[root];
+            sizes[c] += r.x1 - r.x0;
+            comp.push(c);
         }
-        Mask {
-            width: w,
-            height: h,
-            data: reached.into_iter().map(|r| r ^ 1).collect(),
-        }
+        (runs, comp, sizes)
+    }
+
+    /// Sizes of the 8-connected components, in raster order of their first pixel.
+    pub fn component_sizes8(&self) -> Vec<usize> {
+        self.component_runs().2
     }
 
     /// 8-connected components: a label per pixel (0 = background, components 1..=n in raster order
     /// of their first pixel) and the size of each (index `label - 1`).
     pub fn components8(&self) -> (Vec<u32>, Vec<usize>) {
-        let (w, h) = (self.width, self.height);
-        let mut labels = vec![0u32; w * h];
-        let mut sizes = Vec::new();
-        let mut stack: Vec<usize> = Vec::new();
-        for start in 0..w * h {
-            if self.data[start] == 0 || labels[start] != 0 {
-                continue;
-            }
-            let label = sizes.len() as u32 + 1;
-            labels[start] = label;
-            stack.push(start);
-            let mut size = 0usize;
-            while let Some(i) = stack.pop() {
-                size += 1;
-                let (x, y) = (i % w, i / w);
-                let (xa, xb) = (x.saturating_sub(1), (x + 1).min(w - 1));
-                let (ya, yb) = (y.saturating_sub(1), (y + 1).min(h - 1));
-                for ny in ya..=yb {
-                    for nx in xa..=xb {
-                        let j = ny * w + nx;
-                        if self.data[j] != 0 && labels[j] == 0 {
-                            labels[j] = label;
-                            stack.push(j);
-                        }
-                    }
-                }
-            }
-            sizes.push(size);
+        let (runs, comp, sizes) = self.component_runs();
+        let mut labels = vec![0u32; self.width * self.height];
+        for (r, &c) in runs.iter().zip(&comp) {
+            let row = r.y * self.width;
+            labels[row + r.x0..row + r.x1].fill(c as u32 + 1);
         }
         (labels, sizes)
     }
@@ -308,7 +256,7 @@ impl Mask {
     /// The union of the 8-connected components of at least `min_size` pixels; when there is none,
     /// the largest component if `or_largest` (the first in raster order among equals), else empty.
     pub fn keep_large_components(&self, min_size: usize, or_largest: bool) -> Mask {
-        let (labels, sizes) = self.components8();
+        let (runs, comp, sizes) = self.component_runs();
         let mut keep: Vec<bool> = sizes.iter().map(|&s| s >= min_size).collect();
         if or_largest && !keep.iter().any(|&k| k) {
             let mut best: Option<usize> = None;
@@ -321,14 +269,14 @@ impl Mask {
                 keep[b] = true;
             }
         }
-        Mask {
-            width: self.width,
-            height: self.height,
-            data: labels
-                .iter()
-                .map(|&l| (l != 0 && keep[l as usize - 1]) as u8)
-                .collect(),
+        let mut out = Mask::new(self.width, self.height);
+        for (r, &c) in runs.iter().zip(&comp) {
+            if keep[c] {
+                let row = r.y * self.width;
+                out.data[row + r.x0..row + r.x1].fill(1);
+            }
         }
+        out
     }
 
     /// Number of 4-adjacent pixel edges between foreground and background, the image border
@@ -336,18 +284,222 @@ impl Mask {
     pub fn perimeter(&self) -> u64 {
         let (w, h) = (self.width, self.height);
         let mut p = 0u64;
+        let row = |y: usize| &self.data[y * w..(y + 1) * w];
         for y in 0..h {
-            for x in 0..w {
-                if !self.get(x, y) {
-                    continue;
-                }
-                p += (x == 0 || !self.get(x - 1, y)) as u64;
-                p += (x + 1 == w || !self.get(x + 1, y)) as u64;
-                p += (y == 0 || !self.get(x, y - 1)) as u64;
-                p += (y + 1 == h || !self.get(x, y + 1)) as u64;
-            }
+            let r = row(y);
+            // Left/right edges: transitions along the row, the borders counting as background.
+            let inner: u64 = r.windows(2).map(|p| (p[0] != p[1]) as u64).sum();
+            p += inner + r.first().map_or(0, |&v| v as u64) + r.last().map_or(0, |&v| v as u64);
+            // Top edges: against the row above (or the border).
+            p += if y == 0 {
+                r.iter().map(|&v| v as u64).sum::<u64>()
+            } else {
+                r.iter().zip(row(y - 1)).map(|(&a, &b)| (a != b) as u64).sum()
+            };
+        }
+        if h > 0 {
+            p += row(h - 1).iter().map(|&v| v as u64).sum::<u64>();
         }
         p
+    }
+}
+
+/// A horizontal run `x0..x1` of row `y`.
+#[derive(Debug, Clone, Copy)]
+struct Run {
+    y: usize,
+    x0: usize,
+    x1: usize,
+}
+
+struct UnionFind(Vec<usize>);
+
+impl UnionFind {
+    fn find(&mut self, mut i: usize) -> usize {
+        while self.0[i] != i {
+            self.0[i] = self.0[self.0[i]];
+            i = self.0[i];
+        }
+        i
+    }
+    fn union(&mut self, a: usize, b: usize) {
+        let (ra, rb) = (self.find(a), self.find(b));
+        if ra != rb {
+            // The smaller index stays root: roots are then the first run of their component.
+            let (lo, hi) = (ra.min(rb), ra.max(rb));
+            self.0[hi] = lo;
+        }
+    }
+}
+
+/// Union-find over raster-ordered runs joining runs of neighbouring rows that touch
+/// (sharing a column, or also diagonally when `conn8`).
+fn label_runs(runs: &[Run], conn8: bool) -> UnionFind {
+    let mut uf = UnionFind((0..runs.len()).collect());
+    let e = conn8 as usize;
+    let mut prev = 0..0; // runs of the previous row
+    let mut i = 0;
+    while i < runs.len() {
+        let y = runs[i].y;
+        let start = i;
+        while i < runs.len() && runs[i].y == y {
+            i += 1;
+        }
+        let cur = start..i;
+        if prev.end > prev.start && runs[prev.start].y + 1 == y {
+            let (mut a, mut b) = (prev.start, cur.start);
+            while a < prev.end && b < cur.end {
+                let (ra, rb) = (runs[a], runs[b]);
+                if ra.x0 < rb.x1 + e && rb.x0 < ra.x1 + e {
+                    uf.union(a, b);
+                }
+                if ra.x1 < rb.x1 {
+                    a += 1;
+                } else {
+                    b += 1;
+                }
+            }
+        }
+        prev = cur;
+    }
+    uf
+}
+
+/// A bit-packed mask (64 pixels a word, bits past the width kept 0) for fast morphology.
+struct Bits {
+    w: usize,
+    h: usize,
+    wpr: usize,
+    d: Vec<u64>,
+}
+
+impl Bits {
+    fn from_mask(m: &Mask) -> Bits {
+        let wpr = m.width.div_ceil(64);
+        let mut d = vec![0u64; wpr * m.height];
+        for y in 0..m.height {
+            let row = &m.data[y * m.width..(y + 1) * m.width];
+            for (i, chunk) in row.chunks(64).enumerate() {
+                let mut word = 0u64;
+                for (b, &v) in chunk.iter().enumerate() {
+                    word |= ((v != 0) as u64) << b;
+                }
+                d[y * wpr + i] = word;
+            }
+        }
+        Bits {
+            w: m.width,
+            h: m.height,
+            wpr,
+            d,
+        }
+    }
+
+    fn to_mask(&self) -> Mask {
+        let mut m = Mask::new(self.w, self.h);
+        for y in 0..self.h {
+            let row = &mut m.data[y * self.w..(y + 1) * self.w];
+            for (i, chunk) in row.chunks_mut(64).enumerate() {
+                let word = self.d[y * self.wpr + i];
+                for (b, v) in chunk.iter_mut().enumerate() {
+                    *v = ((word >> b) & 1) as u8;
+                }
+            }
+        }
+        m
+    }
+
+    fn clear_pad(&mut self) {
+        let rem = self.w % 64;
+        if rem == 0 || self.wpr == 0 {
+            return;
+        }
+        let keep = (1u64 << rem) - 1;
+        for y in 0..self.h {
+            self.d[y * self.wpr + self.wpr - 1] &= keep;
+        }
+    }
+
+    /// Word `i` of `row` shifted so that output bit x is input bit x + s (0 outside).
+    #[inline]
+    fn shifted(row: &[u64], i: usize, s: isize) -> u64 {
+        match s {
+            0 => row[i],
+            s if s > 0 => {
+                let s = s as u32;
+                let hi = if i + 1 < row.len() {
+                    row[i + 1] << (64 - s)
+                } else {
+                    0
+                };
+                (row[i] >> s) | hi
+            }
+            s => {
+                let t = (-s) as u32;
+                let lo = if i > 0 { row[i - 1] >> (64 - t) } else { 0 };
+                (row[i] << t) | lo
+            }
+        }
+    }
+
+    fn rect(&self, r: Rect, erode: bool) -> Bits {
+        assert!(r.rx < 64, "rectangle too wide");
+        let (wpr, h) = (self.wpr, self.h);
+        let rx = r.rx as isize;
+        let mut tmp = vec![0u64; wpr * h];
+        for y in 0..h {
+            let row = &self.d[y * wpr..(y + 1) * wpr];
+            for i in 0..wpr {
+                let mut acc = if erode { u64::MAX } else { 0 };
+                for s in -rx..=rx {
+                    let v = Self::shifted(row, i, s);
+                    acc = if erode { acc & v } else { acc | v };
+                }
+                tmp[y * wpr + i] = acc;
+            }
+        }
+        let mut out = vec![0u64; wpr * h];
+        for y in 0..h {
+            let (ya, yb) = (y as isize - r.ry as isize, y + r.ry);
+            if erode && (ya < 0 || yb >= h) {
+                continue; // the window leaves the image: all 0
+            }
+            let (ya, yb) = (ya.max(0) as usize, yb.min(h - 1));
+            let o = &mut out[y * wpr..(y + 1) * wpr];
+            o.copy_from_slice(&tmp[ya * wpr..(ya + 1) * wpr]);
+            for yy in ya + 1..=yb {
+                for (o, &v) in o.iter_mut().zip(&tmp[yy * wpr..(yy + 1) * wpr]) {
+                    *o = if erode { *o & v } else { *o | v };
+                }
+            }
+        }
+        let mut b = Bits {
+            w: self.w,
+            h,
+            wpr,
+            d: out,
+        };
+        b.clear_pad();
+        b
+    }
+
+    fn combine(&self, se: &[Rect], erode: bool) -> Bits {
+        let mut it = se.iter().map(|&r| self.rect(r, erode));
+        let mut acc = it.next().expect("empty structuring element");
+        for b in it {
+            for (a, v) in acc.d.iter_mut().zip(&b.d) {
+                *a = if erode { *a & v } else { *a | v };
+            }
+        }
+        acc
+    }
+
+    fn dilate(&self, se: &[Rect]) -> Bits {
+        self.combine(se, false)
+    }
+
+    fn erode(&self, se: &[Rect]) -> Bits {
+        self.combine(se, true)
     }
 }
 

@@ -396,6 +396,7 @@ pub fn frame_stats(depth: &DepthImage, k: &Intrinsics, center_mm: DVec3) -> Fram
     let mut valid_pixels = 0u64;
     let (mut zmin, mut zmax) = (u16::MAX, 0u16);
     let (mut on_table, mut above600, mut on_table600) = (0u64, 0u64, 0u64);
+    let table = shift_table();
     for &z in d {
         if z == 0 {
             continue;
@@ -403,7 +404,7 @@ pub fn frame_stats(depth: &DepthImage, k: &Intrinsics, center_mm: DVec3) -> Fram
         valid_pixels += 1;
         zmin = zmin.min(z);
         zmax = zmax.max(z);
-        let t = on_openni_table(z);
+        let t = table.get(z as usize).is_some_and(|&k| k != 0);
         on_table += t as u64;
         if z > 600 {
             above600 += 1;
@@ -448,7 +449,7 @@ pub fn frame_stats(depth: &DepthImage, k: &Intrinsics, center_mm: DVec3) -> Fram
 
     pair_stats(&mut st, d, &vp, w, h, zmin, zmax);
     st.shadow = shadow_stats(d, &person, w, h);
-    st.near_hole_fraction = near_hole_fraction(&vp, &holes, w, h, vp_count);
+    st.near_hole_fraction = near_hole_fraction(&vp, &holes, vp_count);
     head_stats(&mut st, d, &person, k, center_mm, w, h);
     st
 }
@@ -483,7 +484,7 @@ fn silhouette_stats(vp: &Mask) -> SilhouetteStats {
         .keep_large_components(MIN_COMPONENT_PX, false)
         .fill_holes();
     let disk = disk_rects(3);
-    let smoothed = m.pad(8).opening(&disk).closing(&disk);
+    let smoothed = m.pad(8).open_close(&disk);
     let area = m.count() as u64;
     let perimeter = m.perimeter();
     let smoothed_perimeter = smoothed.perimeter();
@@ -503,6 +504,8 @@ fn pair_stats(st: &mut FrameStats, d: &[u16], vp: &[u8], w: usize, h: usize, zmi
     let mut hist = vec![0u64; span + 1];
     let (mut pairs, mut jumps, mut table_pairs) = (0u64, 0u64, 0u64);
     let mut dk = [0u64; 5];
+    let table = shift_table();
+    let shift = |z: u16| table.get(z as usize).copied().unwrap_or(0);
     for y in 0..h {
         let row = y * w;
         for x in 0..w.saturating_sub(1) {
@@ -514,7 +517,8 @@ fn pair_stats(st: &mut FrameStats, d: &[u16], vp: &[u8], w: usize, h: usize, zmi
             pairs += 1;
             hist[dz as usize] += 1;
             jumps += (dz > JUMP_MM) as u64;
-            if let (Some(k1), Some(k2)) = (openni_shift(d[i]), openni_shift(d[i + 1])) {
+            let (k1, k2) = (shift(d[i]), shift(d[i + 1]));
+            if k1 != 0 && k2 != 0 {
                 table_pairs += 1;
                 dk[(k1.abs_diff(k2) as usize).min(4)] += 1;
             }
@@ -603,27 +607,16 @@ fn shadow_stats(d: &[u16], person: &Mask, w: usize, h: usize) -> ShadowStats {
     s
 }
 
-fn near_hole_fraction(vp: &[u8], holes: &Mask, w: usize, h: usize, vp_count: u64) -> Option<f64> {
-    let mut near = 0u64;
-    for y in 0..h {
-        for x in 0..w {
-            if vp[y * w + x] == 0 {
-                continue;
-            }
-            let (xa, xb) = (x.saturating_sub(1), (x + 1).min(w - 1));
-            let (ya, yb) = (y.saturating_sub(1), (y + 1).min(h - 1));
-            let mut any = false;
-            'n: for ny in ya..=yb {
-                for nx in xa..=xb {
-                    if holes.data[ny * w + nx] != 0 {
-                        any = true;
-                        break 'n;
-                    }
-                }
-            }
-            near += any as u64;
-        }
-    }
+fn near_hole_fraction(vp: &[u8], holes: &Mask, vp_count: u64) -> Option<f64> {
+    // A pixel has a hole among its 8 neighbours iff it lies in H dilated by a 3x3 square (a
+    // valid pixel is never itself a hole).
+    let near_holes = holes.dilate(&[Rect { rx: 1, ry: 1 }]);
+    let near = near_holes
+        .data
+        .iter()
+        .zip(vp)
+        .map(|(&a, &b)| (a & b) as u64)
+        .sum();
     share(near, vp_count)
 }
 
