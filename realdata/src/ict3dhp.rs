@@ -99,21 +99,33 @@ pub fn parse_polhemus(text: &str, path: &Path) -> Result<Vec<PolhemusRecord>> {
         if line.is_empty() {
             continue;
         }
-        let fields: Vec<&str> = line
-            .split(|c: char| c == ',' || c.is_whitespace())
-            .filter(|f| !f.is_empty())
-            .collect();
+        // Comma-separated (one trailing comma tolerated); a line without commas may be
+        // whitespace-separated.
+        let fields: Vec<&str> = if line.contains(',') {
+            let mut f: Vec<&str> = line.split(',').map(str::trim).collect();
+            if f.len() > 1 && f.last() == Some(&"") {
+                f.pop();
+            }
+            f
+        } else {
+            line.split_whitespace().collect()
+        };
         let nums: Vec<Option<f64>> = fields
             .iter()
             .map(|f| f.parse::<f64>().ok().filter(|v| v.is_finite()))
             .collect();
-        if !seen_content && nums.iter().all(Option::is_none) {
+        let is_header = fields.iter().all(|f| f.parse::<f64>().is_err());
+        if !seen_content && is_header {
             seen_content = true;
             continue; // a header
         }
         seen_content = true;
         if let Some(j) = nums.iter().position(Option::is_none) {
-            return Err(bad(format!("`{}` is not a finite number", fields[j])));
+            return Err(bad(format!(
+                "field {} `{}` is not a finite number",
+                j + 1,
+                fields[j]
+            )));
         }
         if nums.len() != 6 {
             return Err(bad(format!(
@@ -319,6 +331,9 @@ pub struct IctSequence {
     pub naming: BTreeMap<String, usize>,
     /// Header of the first PNG, if it could be read.
     pub first_png: Option<PngFormat>,
+    /// Smallest and largest non-zero value of the first PNG (to check the unit is mm), if it
+    /// decoded.
+    pub first_depth_range: Option<(u16, u16)>,
 }
 
 /// Options of [`IctDataset::open_with`].
@@ -501,8 +516,13 @@ impl IctDataset {
             let fmt = q.first_png.as_ref().map_or("unreadable".to_string(), |f| {
                 format!("{}x{} {} {}-bit", f.width, f.height, f.color, f.bits)
             });
+            let range = q
+                .first_depth_range
+                .map_or("no non-zero depth".to_string(), |(a, b)| {
+                    format!("non-zero values {a}..{b} (read as mm)")
+                });
             s += &format!(
-                "  {id}: {} frames ({} PNGs, {} ground-truth records); names {}; first PNG {fmt}\n",
+                "  {id}: {} frames ({} PNGs, {} ground-truth records); names {}; first PNG {fmt}, {range}\n",
                 q.frames.len(),
                 q.png_count,
                 q.record_count,
@@ -589,9 +609,17 @@ fn open_sequence(
             pngs.len().min(records.len())
         ));
     }
-    let first_png = std::fs::read(&pngs[0].2)
-        .ok()
-        .and_then(|b| png_info(&b, &pngs[0].2).ok().map(|(_, f)| f));
+    let first_bytes = std::fs::read(&pngs[0].2).ok();
+    let first_png = first_bytes
+        .as_ref()
+        .and_then(|b| png_info(b, &pngs[0].2).ok().map(|(_, f)| f));
+    let first_depth_range = first_bytes
+        .as_ref()
+        .and_then(|b| decode_depth_png(b, &pngs[0].2).ok())
+        .and_then(|(img, _)| {
+            let nz = img.data.iter().copied().filter(|&d| d > 0);
+            Some((nz.clone().min()?, nz.max()?))
+        });
     let png_count = pngs.len();
     let frames = pngs
         .into_iter()
@@ -615,6 +643,7 @@ fn open_sequence(
         record_count: records.len(),
         naming,
         first_png,
+        first_depth_range,
     })
 }
 
@@ -662,6 +691,14 @@ mod tests {
         assert!(e.to_string().contains("line 2"), "{e}");
         assert!(parse_polhemus("1,2,3,4,5,6\ntx,ty,tz,rx,ry,rz\n", p()).is_err());
         assert!(parse_polhemus("1,2,3,4,5,nan\n", p()).is_err());
+        assert!(parse_polhemus("inf,inf,inf,inf,inf,inf\n", p()).is_err());
+        assert!(parse_polhemus("1,,2,3,4,5,6\n", p()).is_err());
+        assert_eq!(
+            parse_polhemus("1,2,3,4,5,6,\n1 2 3 4 5 6\n", p())
+                .unwrap()
+                .len(),
+            2
+        );
     }
 
     #[test]

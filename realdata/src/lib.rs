@@ -18,6 +18,8 @@
 pub mod biwi;
 pub mod error;
 pub mod export;
+#[doc(hidden)]
+pub mod fuzz_checks;
 pub mod ict3dhp;
 mod numfmt;
 

@@ -371,7 +371,9 @@ fn ict_export_load_round_trip() {
     );
     let report = ds.report();
     assert!(
-        report.contains("depth#####.png x3") && report.contains("16-bit"),
+        report.contains("depth#####.png x3")
+            && report.contains("16-bit")
+            && report.contains("read as mm"),
         "{report}"
     );
     for s in &ds.sequences {
