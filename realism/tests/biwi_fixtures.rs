@@ -176,3 +176,24 @@ fn timing_per_frame() {
         ms[0], ms[15]
     );
 }
+
+#[test]
+fn montage_of_the_real_frames() {
+    let Some(dir) = fixtures() else { return };
+    let k = Intrinsics::KINECT_V1;
+    let tiles: Vec<(DepthImage, [f64; 2], String)> = ["00100", "00200", "00300"]
+        .iter()
+        .map(|id| {
+            let d = read_depth_bin(&dir.join(format!("frame_{id}_depth.bin")));
+            let c = read_pose_centre(&dir.join(format!("frame_{id}_pose.bin")));
+            let uv = k.project(c).unwrap();
+            (d, [uv.x, uv.y], format!("biwi {id} z={:.0}", c.z))
+        })
+        .collect();
+    // REALISM_MONTAGE_OUT=path keeps the picture for a look.
+    let out = std::env::var_os("REALISM_MONTAGE_OUT").map(PathBuf::from);
+    let tmp = tempfile::tempdir().unwrap();
+    let path = out.unwrap_or_else(|| tmp.path().join("real.png"));
+    headpose_realism::write_montage(&tiles, &path).unwrap();
+    assert!(std::fs::metadata(&path).unwrap().len() > 1000);
+}

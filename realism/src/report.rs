@@ -1,0 +1,249 @@
+//! Real-versus-synthetic comparison of the realism statistics: per statistic the real mean and
+//! range, the synthetic mean, their ratio and a verdict, as a printable table or JSON.
+
+use serde::{Deserialize, Serialize};
+
+use crate::stats::{FrameStats, StatSummary, Summary, summarise};
+
+/// Relative tolerance of the verdict: within 25 % of the real mean is "ok".
+pub const TOLERANCE: f64 = 0.25;
+
+/// Statistics that must be exactly 1 on every synthetic frame (hard checks, kinect.md Part 3).
+pub const MUST_BE_ONE: [&str; 2] = ["on_table_share", "on_table_share_above_600"];
+
+/// Whether a synthetic statistic looks like the real one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Verdict {
+    /// Within [`TOLERANCE`] of the real mean, or inside the real range.
+    Ok,
+    Off,
+    /// Undefined on all real or all synthetic frames.
+    NoData,
+}
+
+impl Verdict {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Verdict::Ok => "ok",
+            Verdict::Off => "off",
+            Verdict::NoData => "no data",
+        }
+    }
+}
+
+/// One statistic of the comparison.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReportRow {
+    pub name: String,
+    pub real: StatSummary,
+    pub synthetic: StatSummary,
+    /// synthetic mean / real mean (`None` when the real mean is 0 or a mean is undefined).
+    pub ratio: Option<f64>,
+    pub verdict: Verdict,
+}
+
+/// The comparison of every statistic, in [`FrameStats::named_values`] order.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Report {
+    pub real_frames: usize,
+    pub synthetic_frames: usize,
+    pub tolerance: f64,
+    pub rows: Vec<ReportRow>,
+    /// Number of rows judged ok / off.
+    pub ok: usize,
+    pub off: usize,
+}
+
+/// The verdict of one statistic: "ok" if the synthetic mean is within 25 % of the real mean or
+/// inside the real `[min, max]`, else "off". For [`MUST_BE_ONE`] statistics every synthetic frame
+/// must be exactly 1 (the synthetic minimum is checked).
+pub fn verdict(name: &str, real: &StatSummary, synthetic: &StatSummary) -> Verdict {
+    let (Some(rm), Some(sm)) = (real.mean, synthetic.mean) else {
+        return Verdict::NoData;
+    };
+    if MUST_BE_ONE.contains(&name) {
+        return if synthetic.min == Some(1.0) {
+            Verdict::Ok
+        } else {
+            Verdict::Off
+        };
+    }
+    let within = (sm - rm).abs() <= TOLERANCE * rm.abs();
+    let inside = matches!((real.min, real.max), (Some(lo), Some(hi)) if lo <= sm && sm <= hi);
+    if within || inside {
+        Verdict::Ok
+    } else {
+        Verdict::Off
+    }
+}
+
+/// Summarise both sets of frames and compare them statistic by statistic.
+pub fn compare(real: &[FrameStats], synthetic: &[FrameStats]) -> Report {
+    Report::from_summaries(&summarise(real), &summarise(synthetic))
+}
+
+impl Report {
+    /// Compare two summaries (as from [`summarise`]); statistics are matched by name.
+    pub fn from_summaries(real: &Summary, synthetic: &Summary) -> Report {
+        let rows: Vec<ReportRow> = real
+            .stats
+            .iter()
+            .map(|r| {
+                let s = synthetic.get(&r.name).cloned().unwrap_or(StatSummary {
+                    name: r.name.clone(),
+                    n: 0,
+                    mean: None,
+                    min: None,
+                    max: None,
+                });
+                let ratio = match (r.mean, s.mean) {
+                    (Some(rm), Some(sm)) if rm != 0.0 => Some(sm / rm),
+                    _ => None,
+                };
+                ReportRow {
+                    name: r.name.clone(),
+                    verdict: verdict(&r.name, r, &s),
+                    real: r.clone(),
+                    synthetic: s,
+                    ratio,
+                }
+            })
+            .collect();
+        Report {
+            real_frames: real.frames,
+            synthetic_frames: synthetic.frames,
+            tolerance: TOLERANCE,
+            ok: rows.iter().filter(|r| r.verdict == Verdict::Ok).count(),
+            off: rows.iter().filter(|r| r.verdict == Verdict::Off).count(),
+            rows,
+        }
+    }
+
+    pub fn row(&self, name: &str) -> Option<&ReportRow> {
+        self.rows.iter().find(|r| r.name == name)
+    }
+
+    /// The rows judged "off".
+    pub fn off_rows(&self) -> impl Iterator<Item = &ReportRow> {
+        self.rows.iter().filter(|r| r.verdict == Verdict::Off)
+    }
+
+    /// A fixed-width text table: statistic, real mean, real range, synthetic mean, ratio, verdict.
+    pub fn to_table(&self) -> String {
+        let name_w = self
+            .rows
+            .iter()
+            .map(|r| r.name.len())
+            .max()
+            .unwrap_or(9)
+            .max(9);
+        let mut out = format!(
+            "real: {} frames, synthetic: {} frames; verdict ok = synthetic mean within {:.0} % of \
+             the real mean or inside the real range{}\n",
+            self.real_frames,
+            self.synthetic_frames,
+            self.tolerance * 100.0,
+            format_args!(
+                " ({} must be exactly 1 on every synthetic frame)",
+                MUST_BE_ONE.join(", ")
+            ),
+        );
+        out += &format!(
+            "{:<name_w$}  {:>10}  {:>23}  {:>10}  {:>7}  {}\n",
+            "statistic", "real mean", "real range", "synthetic", "ratio", "verdict"
+        );
+        out += &format!("{}\n", "-".repeat(name_w + 2 + 10 + 2 + 23 + 2 + 10 + 2 + 7 + 2 + 7));
+        for r in &self.rows {
+            let range = match (r.real.min, r.real.max) {
+                (Some(lo), Some(hi)) => format!("[{}, {}]", num(lo), num(hi)),
+                _ => "-".to_string(),
+            };
+            out += &format!(
+                "{:<name_w$}  {:>10}  {:>23}  {:>10}  {:>7}  {}\n",
+                r.name,
+                r.real.mean.map_or("-".into(), num),
+                range,
+                r.synthetic.mean.map_or("-".into(), num),
+                r.ratio.map_or("-".into(), |x| format!("{x:.3}")),
+                r.verdict.as_str(),
+            );
+        }
+        out += &format!(
+            "{} ok, {} off, {} without data\n",
+            self.ok,
+            self.off,
+            self.rows.len() - self.ok - self.off
+        );
+        out
+    }
+}
+
+/// A number in about four significant digits, integers without decimals.
+fn num(v: f64) -> String {
+    let a = v.abs();
+    if v == v.trunc() && a < 1e9 {
+        format!("{v:.0}")
+    } else if a < 0.01 {
+        format!("{v:.3e}")
+    } else if a < 1.0 {
+        format!("{v:.4}")
+    } else if a < 100.0 {
+        format!("{v:.3}")
+    } else if a < 10_000.0 {
+        format!("{v:.1}")
+    } else {
+        format!("{v:.0}")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn s(mean: f64, min: f64, max: f64) -> StatSummary {
+        StatSummary {
+            name: "x".into(),
+            n: 3,
+            mean: Some(mean),
+            min: Some(min),
+            max: Some(max),
+        }
+    }
+
+    #[test]
+    fn verdict_rules() {
+        let real = s(1.0, 0.5, 1.1);
+        assert_eq!(verdict("x", &real, &s(1.2, 0.0, 0.0)), Verdict::Ok, "within 25 %");
+        assert_eq!(verdict("x", &real, &s(0.6, 0.0, 0.0)), Verdict::Ok, "inside range");
+        assert_eq!(verdict("x", &real, &s(1.3, 0.0, 0.0)), Verdict::Off);
+        assert_eq!(verdict("x", &real, &s(0.4, 0.0, 0.0)), Verdict::Off);
+        let zero = s(0.0, 0.0, 0.0);
+        assert_eq!(verdict("x", &zero, &s(0.0, 0.0, 0.0)), Verdict::Ok);
+        assert_eq!(verdict("x", &zero, &s(0.1, 0.0, 0.2)), Verdict::Off);
+        let one = s(1.0, 1.0, 1.0);
+        assert_eq!(verdict("on_table_share", &one, &s(1.0, 1.0, 1.0)), Verdict::Ok);
+        assert_eq!(
+            verdict("on_table_share", &one, &s(0.9999, 0.9998, 1.0)),
+            Verdict::Off,
+            "the table check is exact"
+        );
+        let none = StatSummary {
+            mean: None,
+            min: None,
+            max: None,
+            n: 0,
+            ..real.clone()
+        };
+        assert_eq!(verdict("x", &real, &none), Verdict::NoData);
+    }
+
+    #[test]
+    fn numbers_print_compactly() {
+        assert_eq!(num(72690.0), "72690");
+        assert_eq!(num(0.23662109375), "0.2366");
+        assert_eq!(num(0.00024), "2.400e-4");
+        assert_eq!(num(50.47299), "50.473");
+        assert_eq!(num(913.94), "913.9");
+    }
+}
