@@ -1,0 +1,323 @@
+//! The ICT FaceKit morphable head (see `../shared/meshes/README.md`).
+//!
+//! Topology (faces, materials) comes from `generic_neutral_mesh.obj` only; identity and
+//! expression files contribute vertex positions (`v` lines), which is what both the stripped
+//! subset and the full upstream files provide. Only the outer surface is kept: face, head and
+//! neck, mouth socket, eye sockets and eyeballs, selected by face range (vertex ranges would
+//! break the seams).
+
+use std::path::{Path, PathBuf};
+
+use glam::Vec3;
+use rand::Rng;
+use rand::seq::SliceRandom;
+use rand_distr::{Distribution, StandardNormal};
+use rayon::prelude::*;
+
+use crate::mesh::{Material, Mesh};
+
+/// Face ranges (0-based, inclusive) of the parts a depth sensor sees.
+pub const KEPT_FACE_RANGES: [(usize, usize, Material); 2] = [
+    (0, 14033, Material::Skin), // face, head and neck, mouth socket, eye sockets
+    (21496, 24691, Material::Eye), // eyeballs
+];
+/// Eyeball centres in ICT coordinates (cm); their midpoint is the head-frame origin.
+pub const EYE_LEFT_CM: [f32; 3] = [3.195, 3.616, 8.441];
+pub const NEUTRAL_VERTEX_COUNT: usize = 26_719;
+const NEUTRAL: &str = "generic_neutral_mesh.obj";
+
+#[derive(Debug, thiserror::Error)]
+pub enum IctError {
+    #[error(
+        "{0}: no ICT FaceKit here (expected {NEUTRAL}, identityNNN.obj and expression OBJs, directly or in FaceXModel/)"
+    )]
+    NotIct(PathBuf),
+    #[error("{path}: {reason}")]
+    Bad { path: PathBuf, reason: String },
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// A sparse per-vertex offset (kept-vertex index, offset in mm in the head frame).
+#[derive(Debug, Clone)]
+pub struct SparseDelta {
+    pub index: Vec<u32>,
+    pub offset: Vec<Vec3>,
+}
+
+/// The loaded model, already cut to the rendered parts and converted to the head frame (mm).
+#[derive(Debug, Clone)]
+pub struct IctModel {
+    pub root: PathBuf,
+    /// Neutral mesh (head frame, mm) with the kept topology.
+    pub neutral: Mesh,
+    /// Dense identity offsets `I_i - N` over the kept vertices.
+    pub identities: Vec<Vec<Vec3>>,
+    /// Expression offsets `E_j - N`, sparse (most expressions move few vertices).
+    pub expressions: Vec<(String, SparseDelta)>,
+}
+
+impl IctModel {
+    /// Find the FaceKit folder: `dir` itself or `dir/FaceXModel`.
+    pub fn locate(dir: &Path) -> Option<PathBuf> {
+        [
+            dir.to_path_buf(),
+            dir.join("FaceXModel"),
+            dir.join("ict-facekit/FaceXModel"),
+        ]
+        .into_iter()
+        .find(|d| d.join(NEUTRAL).is_file())
+    }
+
+    pub fn load(dir: &Path) -> Result<IctModel, IctError> {
+        let root = Self::locate(dir).ok_or_else(|| IctError::NotIct(dir.into()))?;
+        let neutral_path = root.join(NEUTRAL);
+        let text = read(&neutral_path)?;
+        let (verts, faces) = parse_neutral(&text, &neutral_path)?;
+        if verts.len() != NEUTRAL_VERTEX_COUNT {
+            return Err(IctError::Bad {
+                path: neutral_path,
+                reason: format!(
+                    "{} vertices; the ICT FaceKit neutral mesh has {NEUTRAL_VERTEX_COUNT}",
+                    verts.len()
+                ),
+            });
+        }
+        // Keep faces by range, then the vertices they use, renumbered.
+        let mut remap = vec![u32::MAX; verts.len()];
+        let mut kept_src: Vec<u32> = Vec::new();
+        let mut triangles = Vec::new();
+        let mut materials = Vec::new();
+        for &(lo, hi, mat) in &KEPT_FACE_RANGES {
+            for f in faces.iter().take(hi + 1).skip(lo) {
+                let mut ids = [0u32; 4];
+                for (k, &v) in f.iter().enumerate() {
+                    if remap[v as usize] == u32::MAX {
+                        remap[v as usize] = kept_src.len() as u32;
+                        kept_src.push(v);
+                    }
+                    ids[k] = remap[v as usize];
+                }
+                // Fan triangulation (quads and triangles only in this mesh).
+                for k in 1..f.len() - 1 {
+                    triangles.push([ids[0], ids[k], ids[k + 1]]);
+                    materials.push(mat);
+                }
+            }
+        }
+        let origin = eye_midpoint();
+        let to_head = |p: Vec3| {
+            let q = (p - origin) * 10.0;
+            Vec3::new(q.x, -q.y, -q.z)
+        };
+        let neutral_kept: Vec<Vec3> = kept_src.iter().map(|&i| verts[i as usize]).collect();
+        let neutral = Mesh {
+            positions: neutral_kept.iter().map(|&p| to_head(p)).collect(),
+            triangles,
+            materials,
+        };
+        // Identity and expression files: positions only, same vertex order.
+        let mut files: Vec<PathBuf> = std::fs::read_dir(&root)
+            .map_err(|e| IctError::Io {
+                path: root.clone(),
+                source: e,
+            })?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|e| e == "obj") && !p.ends_with(NEUTRAL))
+            .collect();
+        files.sort();
+        let loaded: Vec<(String, Vec<Vec3>)> = files
+            .par_iter()
+            .map(|p| {
+                let name = p.file_stem().unwrap().to_string_lossy().to_string();
+                let text = read(p)?;
+                let v = parse_positions(&text, p)?;
+                if v.len() != NEUTRAL_VERTEX_COUNT {
+                    return Err(IctError::Bad {
+                        path: p.clone(),
+                        reason: format!(
+                            "{} vertices, expected {NEUTRAL_VERTEX_COUNT} as in the neutral mesh",
+                            v.len()
+                        ),
+                    });
+                }
+                let delta: Vec<Vec3> = kept_src
+                    .iter()
+                    .map(|&i| (v[i as usize] - verts[i as usize]) * Vec3::new(10.0, -10.0, -10.0))
+                    .collect();
+                Ok((name, delta))
+            })
+            .collect::<Result<_, IctError>>()?;
+        let mut identities = Vec::new();
+        let mut expressions = Vec::new();
+        for (name, delta) in loaded {
+            if name.starts_with("identity") {
+                identities.push(delta);
+            } else {
+                let mut index = Vec::new();
+                let mut offset = Vec::new();
+                for (i, d) in delta.iter().enumerate() {
+                    if d.length_squared() > 1e-8 {
+                        index.push(i as u32);
+                        offset.push(*d);
+                    }
+                }
+                expressions.push((name, SparseDelta { index, offset }));
+            }
+        }
+        if identities.is_empty() {
+            return Err(IctError::Bad {
+                path: root,
+                reason: "no identityNNN.obj files found".into(),
+            });
+        }
+        Ok(IctModel {
+            root,
+            neutral,
+            identities,
+            expressions,
+        })
+    }
+
+    /// A new person: `N + sum_i w_i (I_i - N)`, `w_i ~ N(0, scale^2)` clamped to +-3.
+    pub fn sample_person<R: Rng>(&self, rng: &mut R, scale: f32) -> Vec<Vec3> {
+        let w: Vec<f32> = (0..self.identities.len())
+            .map(|_| {
+                let g: f32 = StandardNormal.sample(rng);
+                (g * scale).clamp(-3.0, 3.0)
+            })
+            .collect();
+        let mut out = self.neutral.positions.clone();
+        for (wi, id) in w.iter().zip(&self.identities) {
+            for (o, d) in out.iter_mut().zip(id) {
+                *o += *d * *wi;
+            }
+        }
+        out
+    }
+
+    /// Draw a few expression weights: each of `count` expressions in [0, max], with the
+    /// ARKit rule `mouthClose <= jawOpen` enforced.
+    pub fn sample_expressions<R: Rng>(
+        &self,
+        rng: &mut R,
+        count: usize,
+        max: f32,
+    ) -> Vec<(usize, f32)> {
+        let mut idx: Vec<usize> = (0..self.expressions.len()).collect();
+        idx.shuffle(rng);
+        let mut out: Vec<(usize, f32)> = idx
+            .into_iter()
+            .take(count)
+            .map(|i| (i, rng.random_range(0.0..=max)))
+            .collect();
+        let find = |name: &str| self.expressions.iter().position(|(n, _)| n == name);
+        if let Some(close) = find("mouthClose") {
+            let jaw = find("jawOpen")
+                .and_then(|j| out.iter().find(|(i, _)| *i == j).map(|(_, w)| *w))
+                .unwrap_or(0.0);
+            for (i, w) in out.iter_mut() {
+                if *i == close {
+                    *w = w.min(jaw);
+                }
+            }
+        }
+        out
+    }
+
+    /// Apply sparse expression offsets to a person's vertices in place.
+    pub fn apply_expressions(&self, verts: &mut [Vec3], weights: &[(usize, f32)]) {
+        for &(j, w) in weights {
+            let d = &self.expressions[j].1;
+            for (&i, off) in d.index.iter().zip(&d.offset) {
+                verts[i as usize] += *off * w;
+            }
+        }
+    }
+}
+
+fn eye_midpoint() -> Vec3 {
+    Vec3::new(0.0, EYE_LEFT_CM[1], EYE_LEFT_CM[2])
+}
+
+fn read(path: &Path) -> Result<String, IctError> {
+    std::fs::read_to_string(path).map_err(|e| IctError::Io {
+        path: path.into(),
+        source: e,
+    })
+}
+
+fn parse_vec3(rest: &str, path: &Path, line: usize) -> Result<Vec3, IctError> {
+    let mut it = rest.split_ascii_whitespace().map(str::parse::<f32>);
+    match (it.next(), it.next(), it.next()) {
+        (Some(Ok(x)), Some(Ok(y)), Some(Ok(z)))
+            if x.is_finite() && y.is_finite() && z.is_finite() =>
+        {
+            Ok(Vec3::new(x, y, z))
+        }
+        _ => Err(IctError::Bad {
+            path: path.into(),
+            reason: format!("line {line}: expected `v x y z` with three numbers"),
+        }),
+    }
+}
+
+/// `v` lines of a shape file, in order.
+pub fn parse_positions(text: &str, path: &Path) -> Result<Vec<Vec3>, IctError> {
+    let mut out = Vec::with_capacity(NEUTRAL_VERTEX_COUNT);
+    for (i, line) in text.lines().enumerate() {
+        if let Some(rest) = line.strip_prefix("v ") {
+            out.push(parse_vec3(rest, path, i + 1)?);
+        }
+    }
+    Ok(out)
+}
+
+/// Vertices and faces (0-based vertex indices, 3 or 4 per face) of the neutral OBJ.
+fn parse_neutral(text: &str, path: &Path) -> Result<(Vec<Vec3>, Vec<Vec<u32>>), IctError> {
+    let mut verts = Vec::new();
+    let mut faces = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        if let Some(rest) = line.strip_prefix("v ") {
+            verts.push(parse_vec3(rest, path, i + 1)?);
+        } else if let Some(rest) = line.strip_prefix("f ") {
+            let f: Option<Vec<u32>> = rest
+                .split_ascii_whitespace()
+                .map(|t| t.split('/').next()?.parse::<u32>().ok()?.checked_sub(1))
+                .collect();
+            match f {
+                Some(f) if (3..=4).contains(&f.len()) => faces.push(f),
+                _ => {
+                    return Err(IctError::Bad {
+                        path: path.into(),
+                        reason: format!(
+                            "line {}: expected a face with 3 or 4 1-based vertex indices",
+                            i + 1
+                        ),
+                    });
+                }
+            }
+        }
+    }
+    let n = verts.len() as u32;
+    if let Some(f) = faces.iter().find(|f| f.iter().any(|&v| v >= n)) {
+        return Err(IctError::Bad {
+            path: path.into(),
+            reason: format!("face {f:?} indexes past the {n} vertices"),
+        });
+    }
+    if faces.len() <= KEPT_FACE_RANGES[1].1 {
+        return Err(IctError::Bad {
+            path: path.into(),
+            reason: format!(
+                "{} faces; the ICT FaceKit neutral mesh has 26,384",
+                faces.len()
+            ),
+        });
+    }
+    Ok((verts, faces))
+}
