@@ -3,27 +3,9 @@
 use std::time::Instant;
 
 use glam::DVec3;
-use headpose_core::{DepthImage, Intrinsics};
+use headpose_core::Intrinsics;
 use headpose_realism::morph::disk_rects;
 use headpose_realism::stats::{person_mask, valid_mask};
-
-fn read_depth_bin(path: &str) -> DepthImage {
-    let b = std::fs::read(path).expect("read depth.bin");
-    let i32_at = |o: usize| i32::from_le_bytes(b[o..o + 4].try_into().unwrap());
-    let mut img = DepthImage::new(i32_at(0) as u32, i32_at(4) as u32);
-    let (mut p, mut o) = (0usize, 8usize);
-    while p < img.data.len() {
-        let (empty, full) = (i32_at(o) as usize, i32_at(o + 4) as usize);
-        o += 8;
-        p += empty;
-        for _ in 0..full {
-            img.data[p] = i16::from_le_bytes([b[o], b[o + 1]]) as u16;
-            o += 2;
-            p += 1;
-        }
-    }
-    img
-}
 
 /// Prints the minimum over `n` runs (the cost without other load on the machine).
 fn time<T>(name: &str, n: usize, mut f: impl FnMut() -> T) {
@@ -38,13 +20,19 @@ fn time<T>(name: &str, n: usize, mut f: impl FnMut() -> T) {
 
 fn main() {
     let a: Vec<String> = std::env::args().collect();
-    let d = read_depth_bin(&a[1]);
-    let c = DVec3::new(a[2].parse().unwrap(), a[3].parse().unwrap(), a[4].parse().unwrap());
+    let d = headpose_realdata::biwi::read_depth_bin(&a[1]).expect("read depth.bin");
+    let c = DVec3::new(
+        a[2].parse().unwrap(),
+        a[3].parse().unwrap(),
+        a[4].parse().unwrap(),
+    );
     let k = Intrinsics::KINECT_V1;
     let n = 50;
     let v = valid_mask(&d);
     let p = person_mask(&v);
-    time("frame_stats", n, || headpose_realism::frame_stats(&d, &k, c));
+    time("frame_stats", n, || {
+        headpose_realism::frame_stats(&d, &k, c)
+    });
     time("valid_mask", n, || valid_mask(&d));
     time("person_mask", n, || person_mask(&v));
     time("fill_holes", n, || p.fill_holes());

@@ -132,13 +132,12 @@ pub fn turbo(t: f64) -> [u8; 3] {
     let x = t.clamp(0.0, 1.0);
     let (x2, x3) = (x * x, x * x * x);
     let (x4, x5) = (x3 * x, x3 * x2);
-    let r = 0.13572138 + 4.61539260 * x - 42.66032258 * x2 + 132.13108234 * x3
-        - 152.94239396 * x4
+    let r = 0.13572138 + 4.61539260 * x - 42.66032258 * x2 + 132.13108234 * x3 - 152.94239396 * x4
         + 59.28637943 * x5;
-    let g = 0.09140261 + 2.19418839 * x + 4.84296658 * x2 - 14.18503333 * x3 + 4.27729857 * x4
+    let g = 0.09140261 + 2.19418839 * x + 4.84296658 * x2 - 14.18503333 * x3
+        + 4.27729857 * x4
         + 2.82956604 * x5;
-    let b = 0.10667330 + 12.64194608 * x - 60.58204836 * x2 + 110.36276771 * x3
-        - 89.90310912 * x4
+    let b = 0.10667330 + 12.64194608 * x - 60.58204836 * x2 + 110.36276771 * x3 - 89.90310912 * x4
         + 27.34824973 * x5;
     let q = |v: f64| (v.clamp(0.0, 1.0) * 255.0).round() as u8;
     [q(r), q(g), q(b)]
@@ -216,7 +215,10 @@ const TITLE_H: u32 = 11;
 /// Render the montage of `tiles` (depth, head centre in pixels, label) into an image.
 pub fn render_montage(tiles: &[(DepthImage, [f64; 2], String)], opts: &MontageOptions) -> RgbImage {
     let s = opts.scale.max(1);
-    let cols = opts.columns.unwrap_or(tiles.len()).clamp(1, tiles.len().max(1));
+    let cols = opts
+        .columns
+        .unwrap_or(tiles.len())
+        .clamp(1, tiles.len().max(1));
     let rows = tiles.len().div_ceil(cols).max(1);
     let title_h = if opts.titles { TITLE_H * s } else { 0 };
     let (cell_w, cell_h) = (opts.tile_width * s, opts.tile_height * s + title_h);
@@ -386,9 +388,8 @@ mod tests {
         let img = render_montage(&tiles, &opts);
         assert_eq!(img.width, 2 * 120 + 3 * GAP);
         assert_eq!(img.height, 100 + TITLE_H + 2 * GAP);
-        let at = |tile: u32, x: u32, y: u32| {
-            img.get(GAP + tile * (120 + GAP) + x, GAP + TITLE_H + y)
-        };
+        let at =
+            |tile: u32, x: u32, y: u32| img.get(GAP + tile * (120 + GAP) + x, GAP + TITLE_H + y);
         // Tile pixel (60, 50) is the centre (80, 60); the hole (69..72, 69..72) is at (49..52, 59..62).
         assert_eq!(at(0, 50, 59), HOLE);
         assert_eq!(at(1, 51, 61), HOLE);
@@ -396,7 +397,10 @@ mod tests {
         let near = at(0, 60, 50);
         let far = at(0, 60, 10);
         assert_ne!(near, far);
-        assert!(near[0] > near[2] && far[2] > far[0], "near red, far blue: {near:?} {far:?}");
+        assert!(
+            near[0] > near[2] && far[2] > far[0],
+            "near red, far blue: {near:?} {far:?}"
+        );
         // The title strip has text pixels.
         let strip = (0..120).any(|x| img.get(GAP + x, GAP + 4) == TITLE_FG);
         assert!(strip);

@@ -29,7 +29,10 @@ pub fn disk_rects(r: usize) -> Vec<Rect> {
     for dy in 0..=r {
         let rx = half_width(dy);
         // The tallest rectangle of this half-width: every row up to the last with width >= rx.
-        let ry = (dy..=r).take_while(|&d| half_width(d) >= rx).last().unwrap_or(dy);
+        let ry = (dy..=r)
+            .take_while(|&d| half_width(d) >= rx)
+            .last()
+            .unwrap_or(dy);
         let rect = Rect { rx, ry };
         if !rects.contains(&rect) {
             rects.push(rect);
@@ -101,7 +104,10 @@ impl Mask {
 
     /// The `w x h` sub-image whose top-left pixel is `(x0, y0)` (must lie inside).
     pub fn crop(&self, x0: usize, y0: usize, w: usize, h: usize) -> Mask {
-        assert!(x0 + w <= self.width && y0 + h <= self.height, "crop outside");
+        assert!(
+            x0 + w <= self.width && y0 + h <= self.height,
+            "crop outside"
+        );
         let mut out = Mask::new(w, h);
         for y in 0..h {
             let src = (y + y0) * self.width + x0;
@@ -294,7 +300,10 @@ impl Mask {
             p += if y == 0 {
                 r.iter().map(|&v| v as u64).sum::<u64>()
             } else {
-                r.iter().zip(row(y - 1)).map(|(&a, &b)| (a != b) as u64).sum()
+                r.iter()
+                    .zip(row(y - 1))
+                    .map(|(&a, &b)| (a != b) as u64)
+                    .sum()
             };
         }
         if h > 0 {
@@ -581,23 +590,33 @@ mod tests {
     fn fill_holes_fills_enclosed_background_only() {
         // A ring with a 4-connected hole and a notch open to the border.
         let m = Mask::from_fn(7, 7, |x, y| {
-            (1..=5).contains(&x) && (1..=5).contains(&y) && !(x == 3 && y == 3) && !(x == 1 && y == 3)
+            (1..=5).contains(&x)
+                && (1..=5).contains(&y)
+                && !(x == 3 && y == 3)
+                && !(x == 1 && y == 3)
         });
         let f = m.fill_holes();
         assert!(f.get(3, 3), "enclosed pixel filled");
         assert!(!f.get(1, 3), "a notch open to the outside stays background");
-        let open = Mask::from_fn(5, 5, |x, y| x >= 1 && !(x == 2 && y == 2) && !(x == 1 && y == 2));
+        let open = Mask::from_fn(5, 5, |x, y| {
+            x >= 1 && !(x == 2 && y == 2) && !(x == 1 && y == 2)
+        });
         let f = open.fill_holes();
-        assert!(!f.get(2, 2) && !f.get(1, 2), "hole connected to the border stays");
+        assert!(
+            !f.get(2, 2) && !f.get(1, 2),
+            "hole connected to the border stays"
+        );
         // Diagonal-only connection to the outside does not count (4-connected background).
-        let diag = Mask::from_fn(3, 3, |x, y| !(x == 1 && y == 1) && !(x == 0 && y == 0));
+        let diag = Mask::from_fn(3, 3, |x, y| (x, y) != (1, 1) && (x, y) != (0, 0));
         let f = diag.fill_holes();
         assert!(f.get(1, 1) && !f.get(0, 0));
     }
 
     #[test]
     fn components_and_perimeter() {
-        let m = Mask::from_fn(6, 4, |x, y| (x < 2 && y < 2) || (x == 2 && y == 2) || x == 5);
+        let m = Mask::from_fn(6, 4, |x, y| {
+            (x < 2 && y < 2) || (x == 2 && y == 2) || x == 5
+        });
         let (_, sizes) = m.components8();
         assert_eq!(sizes, vec![5, 4], "diagonal touch joins, column apart");
         assert_eq!(Mask::from_fn(3, 3, |_, _| true).perimeter(), 12);

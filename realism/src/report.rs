@@ -153,7 +153,10 @@ impl Report {
             "{:<name_w$}  {:>10}  {:>23}  {:>10}  {:>7}  {}\n",
             "statistic", "real mean", "real range", "synthetic", "ratio", "verdict"
         );
-        out += &format!("{}\n", "-".repeat(name_w + 2 + 10 + 2 + 23 + 2 + 10 + 2 + 7 + 2 + 7));
+        out += &format!(
+            "{}\n",
+            "-".repeat(name_w + 2 + 10 + 2 + 23 + 2 + 10 + 2 + 7 + 2 + 7)
+        );
         for r in &self.rows {
             let range = match (r.real.min, r.real.max) {
                 (Some(lo), Some(hi)) => format!("[{}, {}]", num(lo), num(hi)),
@@ -214,15 +217,26 @@ mod tests {
     #[test]
     fn verdict_rules() {
         let real = s(1.0, 0.5, 1.1);
-        assert_eq!(verdict("x", &real, &s(1.2, 0.0, 0.0)), Verdict::Ok, "within 25 %");
-        assert_eq!(verdict("x", &real, &s(0.6, 0.0, 0.0)), Verdict::Ok, "inside range");
+        assert_eq!(
+            verdict("x", &real, &s(1.2, 0.0, 0.0)),
+            Verdict::Ok,
+            "within 25 %"
+        );
+        assert_eq!(
+            verdict("x", &real, &s(0.6, 0.0, 0.0)),
+            Verdict::Ok,
+            "inside range"
+        );
         assert_eq!(verdict("x", &real, &s(1.3, 0.0, 0.0)), Verdict::Off);
         assert_eq!(verdict("x", &real, &s(0.4, 0.0, 0.0)), Verdict::Off);
         let zero = s(0.0, 0.0, 0.0);
         assert_eq!(verdict("x", &zero, &s(0.0, 0.0, 0.0)), Verdict::Ok);
         assert_eq!(verdict("x", &zero, &s(0.1, 0.0, 0.2)), Verdict::Off);
         let one = s(1.0, 1.0, 1.0);
-        assert_eq!(verdict("on_table_share", &one, &s(1.0, 1.0, 1.0)), Verdict::Ok);
+        assert_eq!(
+            verdict("on_table_share", &one, &s(1.0, 1.0, 1.0)),
+            Verdict::Ok
+        );
         assert_eq!(
             verdict("on_table_share", &one, &s(0.9999, 0.9998, 1.0)),
             Verdict::Off,

@@ -65,10 +65,7 @@ fn shift_table() -> &'static [u16] {
 
 /// The smallest raw shift whose OpenNI depth is `z` mm, `None` if `z` is not on the table.
 pub fn openni_shift(z: u16) -> Option<u16> {
-    shift_table()
-        .get(z as usize)
-        .copied()
-        .filter(|&k| k != 0)
+    shift_table().get(z as usize).copied().filter(|&k| k != 0)
 }
 
 /// Whether `z` mm is a value of the OpenNI table.
@@ -237,7 +234,10 @@ impl FrameStats {
         put("shadow.px_left_of_near", n(s.px_left_of_near));
         put("shadow.px_right_of_near", n(s.px_right_of_near));
         put("shadow.asymmetry", s.asymmetry);
-        put("shadow.direct_steps_near_right", n(s.direct_steps_near_right));
+        put(
+            "shadow.direct_steps_near_right",
+            n(s.direct_steps_near_right),
+        );
         put("shadow.direct_steps_near_left", n(s.direct_steps_near_left));
         put("shadow.width_ratio_p50", s.width_ratio_p50);
         put("on_table_share", self.on_table_share);
@@ -271,7 +271,10 @@ impl FrameStats {
         let m = &self.silhouette;
         put("silhouette.area_px", n(m.area_px));
         put("silhouette.perimeter_px", n(m.perimeter_px));
-        put("silhouette.smoothed_perimeter_px", n(m.smoothed_perimeter_px));
+        put(
+            "silhouette.smoothed_perimeter_px",
+            n(m.smoothed_perimeter_px),
+        );
         put("silhouette.perimeter2_over_area", m.perimeter2_over_area);
         put("silhouette.perimeter_ratio", m.perimeter_ratio);
         v
@@ -599,8 +602,7 @@ fn shadow_stats(d: &[u16], person: &Mask, w: usize, h: usize) -> ShadowStats {
     }
     let total = s.px_left_of_near + s.px_right_of_near;
     if total > 0 {
-        s.asymmetry =
-            Some((s.px_left_of_near as f64 - s.px_right_of_near as f64) / total as f64);
+        s.asymmetry = Some((s.px_left_of_near as f64 - s.px_right_of_near as f64) / total as f64);
     }
     ratios.sort_by(f64::total_cmp);
     s.width_ratio_p50 = percentile_sorted(&ratios, 50.0);
@@ -631,7 +633,7 @@ fn head_stats(
     h: usize,
 ) {
     st.head_center_z_mm = c.z;
-    if !(c.z > 0.0 && c.is_finite()) {
+    if !c.is_finite() || c.z <= 0.0 {
         // No projection: the centre stays (0, 0) with an empty disk.
         return;
     }
@@ -648,8 +650,14 @@ fn head_stats(
     if w == 0 || h == 0 || u + r < 0.0 || v + r < 0.0 || u - r > w as f64 || v - r > h as f64 {
         return;
     }
-    let (ya, yb) = (clamp((v - r).ceil(), h) as usize, clamp((v + r).floor(), h) as usize);
-    let (xa, xb) = (clamp((u - r).ceil(), w) as usize, clamp((u + r).floor(), w) as usize);
+    let (ya, yb) = (
+        clamp((v - r).ceil(), h) as usize,
+        clamp((v + r).floor(), h) as usize,
+    );
+    let (xa, xb) = (
+        clamp((u - r).ceil(), w) as usize,
+        clamp((u + r).floor(), w) as usize,
+    );
     let (mut disk, mut valid, mut disk_p, mut disk_p_hole) = (0u64, 0u64, 0u64, 0u64);
     for y in ya..=yb {
         for x in xa..=xb {

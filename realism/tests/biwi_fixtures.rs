@@ -19,31 +19,12 @@ fn fixtures() -> Option<PathBuf> {
     }
 }
 
-/// Biwi `depth.bin`: LE i32 width, i32 height, then runs of (i32 empty, i32 full, full x i16 mm).
 fn read_depth_bin(path: &Path) -> DepthImage {
-    let b = std::fs::read(path).unwrap();
-    let i32_at = |o: usize| i32::from_le_bytes(b[o..o + 4].try_into().unwrap());
-    let (w, h) = (i32_at(0) as u32, i32_at(4) as u32);
-    let mut img = DepthImage::new(w, h);
-    let (mut p, mut o) = (0usize, 8usize);
-    while p < img.data.len() {
-        let (empty, full) = (i32_at(o) as usize, i32_at(o + 4) as usize);
-        o += 8;
-        p += empty;
-        for _ in 0..full {
-            img.data[p] = i16::from_le_bytes([b[o], b[o + 1]]) as u16;
-            o += 2;
-            p += 1;
-        }
-    }
-    assert_eq!(p, img.data.len(), "{}", path.display());
-    img
+    headpose_realdata::biwi::read_depth_bin(path).unwrap()
 }
 
 fn read_pose_centre(path: &Path) -> DVec3 {
-    let b = std::fs::read(path).unwrap();
-    let f = |i: usize| f32::from_le_bytes(b[4 * i..4 * i + 4].try_into().unwrap()) as f64;
-    DVec3::new(f(0), f(1), f(2))
+    headpose_realdata::biwi::read_pose_bin(path).unwrap().0
 }
 
 fn load_all(dir: &Path) -> Vec<(String, FrameStats)> {
@@ -87,7 +68,11 @@ const PART4: &[(&str, [f64; 3], f64)] = &[
     ("hole_blobs.area_share_17-64", [0.640, 0.342, 0.175], 5e-4),
     ("hole_blobs.area_share_65-256", [0.0, 0.206, 0.421], 5e-4),
     ("neighbour_equal_rate", [0.6545, 0.6551, 0.6505], 5e-5),
-    ("neighbour_equal_rate_vertical", [0.6688, 0.6751, 0.6746], 5e-5),
+    (
+        "neighbour_equal_rate_vertical",
+        [0.6688, 0.6751, 0.6746],
+        5e-5,
+    ),
     ("abs_dz.p50", [0.0; 3], 0.0),
     ("abs_dz.p75", [2.0; 3], 0.0),
     ("abs_dz.p90", [3.0; 3], 0.0),
@@ -115,7 +100,11 @@ const PART4: &[(&str, [f64; 3], f64)] = &[
     ("near_hole_fraction", [0.0118, 0.0088, 0.0112], 5e-5),
     ("silhouette.area_px", [72885.0, 72284.0, 72891.0], 0.0),
     ("silhouette.perimeter_px", [1918.0, 1832.0, 1838.0], 0.0),
-    ("silhouette.perimeter2_over_area", [50.47, 46.43, 46.35], 5e-3),
+    (
+        "silhouette.perimeter2_over_area",
+        [50.47, 46.43, 46.35],
+        5e-3,
+    ),
     ("silhouette.perimeter_ratio", [1.0836, 1.0639, 1.0624], 5e-5),
 ];
 
@@ -128,7 +117,9 @@ fn real_frames_reproduce_part4() {
         for ((id, s), w) in frames.iter().zip(want) {
             match s.value(name) {
                 Some(got) if (got - w).abs() <= tol + 1e-9 => {}
-                got => failures.push(format!("{id} {name}: got {got:?}, Part 4 says {w} (± {tol})")),
+                got => failures.push(format!(
+                    "{id} {name}: got {got:?}, Part 4 says {w} (± {tol})"
+                )),
             }
         }
     }
@@ -151,7 +142,10 @@ fn summary_of_the_real_frames() {
     assert_eq!(v.n, 3);
     let (mean, lo, hi) = (v.mean.unwrap(), v.min.unwrap(), v.max.unwrap());
     assert!((0.2348..=0.2366).contains(&mean), "{mean}");
-    assert!((lo - 0.234795).abs() < 1e-6 && (hi - 0.236621).abs() < 1e-6, "{lo} {hi}");
+    assert!(
+        (lo - 0.234795).abs() < 1e-6 && (hi - 0.236621).abs() < 1e-6,
+        "{lo} {hi}"
+    );
     assert_eq!(sum.get("on_table_share").unwrap().min, Some(1.0));
     let eq = sum.get("neighbour_equal_rate").unwrap().mean.unwrap();
     assert!((eq - 0.65).abs() < 0.01, "{eq}");

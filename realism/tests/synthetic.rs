@@ -71,7 +71,10 @@ fn shadow_gap_left_of_the_near_surface() {
     let predicted = SHADOW_FB * (1.0 / 800.0 - 1.0 / 1000.0);
     let ratio = s.shadow.width_ratio_p50.unwrap();
     assert!((ratio - g as f64 / predicted).abs() < 1e-12, "{ratio}");
-    assert_eq!(s.shadow.direct_steps_near_left + s.shadow.direct_steps_near_right, 0);
+    assert_eq!(
+        s.shadow.direct_steps_near_left + s.shadow.direct_steps_near_right,
+        0
+    );
     // Mirrored: the gap is right of near.
     let m = stats(&step_scene(g, true));
     assert_eq!(m.shadow.gaps_right_of_near, rows);
@@ -156,8 +159,7 @@ fn head_disk_geometry() {
 fn holes_scene() -> DepthImage {
     image(|x, y| {
         let in_rect = (40..160).contains(&x) && (20..100).contains(&y);
-        let hole = (x == 50 && y == 30)
-            || ((60..62).contains(&x) && y == 30)
+        let hole = (y == 30 && (x == 50 || (60..62).contains(&x)))
             || ((80..83).contains(&x) && (40..43).contains(&y))
             || ((100..120).contains(&x) && (50..70).contains(&y));
         let speck = (2..12).contains(&x) && (2..12).contains(&y);
@@ -234,7 +236,11 @@ fn ragged_outline_is_rougher_than_its_smoothing() {
     });
     let s = stats(&d);
     assert_eq!(s.silhouette.perimeter_px, 400 + 20 * 4);
-    assert!(s.silhouette.smoothed_perimeter_px < 450, "{:?}", s.silhouette);
+    assert!(
+        s.silhouette.smoothed_perimeter_px < 450,
+        "{:?}",
+        s.silhouette
+    );
     assert!(s.silhouette.perimeter_ratio.unwrap() > 1.05);
 }
 
@@ -258,7 +264,13 @@ fn openni_table_matches_the_reference_counts() {
     values.dedup();
     assert_eq!(values.len(), 824);
     assert_eq!((values[0], *values.last().unwrap()), (317, 9757));
-    assert_eq!(values.iter().filter(|&&z| (700..=1300).contains(&z)).count(), 228);
+    assert_eq!(
+        values
+            .iter()
+            .filter(|&&z| (700..=1300).contains(&z))
+            .count(),
+        228
+    );
     assert_eq!(openni_depth(1054), Some(9757));
     assert_eq!(openni_depth(1055), None);
     // The fixtures' observed range: k = 674..754 is 831..1030 mm.
@@ -355,7 +367,10 @@ fn summary_and_report() {
         .collect();
     let sum = summarise(&real);
     let px = sum.get("shadow.px_left_of_near").unwrap();
-    assert_eq!((px.mean, px.min, px.max), (Some(1000.0), Some(900.0), Some(1100.0)));
+    assert_eq!(
+        (px.mean, px.min, px.max),
+        (Some(1000.0), Some(900.0), Some(1100.0))
+    );
     let asym = sum.get("shadow.asymmetry").unwrap();
     assert_eq!((asym.n, asym.mean), (2, Some(1.0)));
     // Undefined everywhere: no data.
