@@ -27,7 +27,7 @@ fn main() {
         a[4].parse().unwrap(),
     );
     let k = Intrinsics::KINECT_V1;
-    let n = 50;
+    let n = 300;
     let v = valid_mask(&d);
     let p = person_mask(&v);
     time("frame_stats", n, || {

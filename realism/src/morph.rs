@@ -374,6 +374,41 @@ fn label_runs(runs: &[Run], conn8: bool) -> UnionFind {
     uf
 }
 
+/// Pack up to 64 bytes (each 0 or 1) into a word, byte `i` to bit `i`.
+#[inline]
+fn pack64(bytes: &[u8]) -> u64 {
+    let mut word = 0u64;
+    let mut chunks = bytes.chunks_exact(8);
+    for (k, c) in chunks.by_ref().enumerate() {
+        let x = u64::from_le_bytes(c.try_into().expect("8 bytes")) & 0x0101_0101_0101_0101;
+        // Multiplying gathers the low bit of byte j into bit 56 + j.
+        word |= (x.wrapping_mul(0x0102_0408_1020_4080) >> 56) << (8 * k);
+    }
+    let base = bytes.len() - chunks.remainder().len();
+    for (b, &v) in chunks.remainder().iter().enumerate() {
+        word |= ((v & 1) as u64) << (base + b);
+    }
+    word
+}
+
+/// Unpack the low `out.len()` bits of `word` into bytes 0/1.
+#[inline]
+fn unpack64(word: u64, out: &mut [u8]) {
+    let n = out.len();
+    let mut chunks = out.chunks_exact_mut(8);
+    for (k, c) in chunks.by_ref().enumerate() {
+        let byte = ((word >> (8 * k)) as u8).reverse_bits() as u64;
+        // Spreads bit 7 - j of the reversed byte to the top bit of byte j.
+        let spread = (byte.wrapping_mul(0x8040_2010_0804_0201) & 0x8080_8080_8080_8080) >> 7;
+        c.copy_from_slice(&spread.to_le_bytes());
+    }
+    let rem = chunks.into_remainder();
+    let base = n - rem.len();
+    for (b, v) in rem.iter_mut().enumerate() {
+        *v = ((word >> (base + b)) & 1) as u8;
+    }
+}
+
 /// A bit-packed mask (64 pixels a word, bits past the width kept 0) for fast morphology.
 struct Bits {
     w: usize,
@@ -389,11 +424,7 @@ impl Bits {
         for y in 0..m.height {
             let row = &m.data[y * m.width..(y + 1) * m.width];
             for (i, chunk) in row.chunks(64).enumerate() {
-                let mut word = 0u64;
-                for (b, &v) in chunk.iter().enumerate() {
-                    word |= ((v != 0) as u64) << b;
-                }
-                d[y * wpr + i] = word;
+                d[y * wpr + i] = pack64(chunk);
             }
         }
         Bits {
@@ -409,10 +440,7 @@ impl Bits {
         for y in 0..self.h {
             let row = &mut m.data[y * self.w..(y + 1) * self.w];
             for (i, chunk) in row.chunks_mut(64).enumerate() {
-                let word = self.d[y * self.wpr + i];
-                for (b, v) in chunk.iter_mut().enumerate() {
-                    *v = ((word >> b) & 1) as u8;
-                }
+                unpack64(self.d[y * self.wpr + i], chunk);
             }
         }
         m
@@ -556,6 +584,25 @@ mod tests {
             s ^= s << 17;
             s % 100 < density
         })
+    }
+
+    #[test]
+    fn pack_and_unpack_round_trip() {
+        for len in [0usize, 1, 7, 8, 9, 33, 63, 64] {
+            for seed in 1..20u64 {
+                let m = random_mask(len, 1, seed * 7919, 50);
+                let word = pack64(&m.data);
+                for (i, &v) in m.data.iter().enumerate() {
+                    assert_eq!((word >> i) & 1, v as u64);
+                }
+                if len < 64 {
+                    assert_eq!(word >> len, 0, "no bits past len");
+                }
+                let mut back = vec![9u8; len];
+                unpack64(word, &mut back);
+                assert_eq!(back, m.data);
+            }
+        }
     }
 
     #[test]

@@ -427,32 +427,28 @@ pub fn frame_stats(depth: &DepthImage, k: &Intrinsics, center_mm: DVec3) -> Fram
     st.on_table_share = share(on_table, valid_pixels);
     st.on_table_share_above_600 = share(on_table600, above600);
 
-    // Masks, computed on the window around the valid pixels (everything outside is background).
+    // Everything but the head disk is computed on the window around the valid pixels: outside
+    // it there are no valid pixels, no person and no holes.
     let mut person = Mask::new(w, h);
-    let mut holes = Mask::new(w, h);
     if let Some((x0, y0, ww, wh)) = work_window(&valid) {
         let v = valid.crop(x0, y0, ww, wh);
         let p = person_mask_window(&v);
         let hole = p.and_not(&v);
+        let vp = v.and(&p);
         paste(&mut person, &p, x0, y0);
-        paste(&mut holes, &hole, x0, y0);
-        st.hole_blobs = hole_blob_stats(&hole, p.count() as u64);
-        st.silhouette = silhouette_stats(&v.and(&p));
+        let dw: Vec<u16> = (y0..y0 + wh)
+            .flat_map(|y| d[y * w + x0..y * w + x0 + ww].iter().copied())
+            .collect();
+        let vp_count = vp.count() as u64;
+        st.person_pixels = p.count() as u64;
+        st.hole_pixels = hole.count() as u64;
+        st.person_valid_fraction = share(vp_count, st.person_pixels);
+        st.hole_blobs = hole_blob_stats(&hole, st.person_pixels);
+        st.silhouette = silhouette_stats(&vp);
+        pair_stats(&mut st, &dw, &vp.data, ww, wh, zmin, zmax);
+        st.shadow = shadow_stats(&dw, &p, ww, wh);
+        st.near_hole_fraction = near_hole_fraction(&vp.data, &hole, vp_count);
     }
-    st.person_pixels = person.count() as u64;
-    st.hole_pixels = holes.count() as u64;
-    let vp: Vec<u8> = valid
-        .data
-        .iter()
-        .zip(&person.data)
-        .map(|(&a, &b)| a & b)
-        .collect();
-    let vp_count = vp.iter().map(|&x| x as u64).sum::<u64>();
-    st.person_valid_fraction = share(vp_count, st.person_pixels);
-
-    pair_stats(&mut st, d, &vp, w, h, zmin, zmax);
-    st.shadow = shadow_stats(d, &person, w, h);
-    st.near_hole_fraction = near_hole_fraction(&vp, &holes, vp_count);
     head_stats(&mut st, d, &person, k, center_mm, w, h);
     st
 }
