@@ -24,12 +24,16 @@ else
 fi
 # Keep the fuzz build out of the main workspace's target folder.
 export CARGO_TARGET_DIR="${FUZZ_TARGET_DIR:-$PWD/target}"
-jobs="${FUZZ_JOBS:-1}"
+# FUZZ_JOBS=N runs N fuzzing processes a target (libFuzzer then logs to fuzz-K.log files).
+par=()
+if [ "${FUZZ_JOBS:-1}" -gt 1 ]; then
+    par=(-jobs="$FUZZ_JOBS" -workers="$FUZZ_JOBS")
+fi
 for t in "${targets[@]}"; do
     echo "== $t: ${secs}s"
     mkdir -p "corpus/$t"
     cargo "${tc[@]}" fuzz run "$t" "corpus/$t" -- -max_total_time="$secs" -max_len=4096 \
-        -rss_limit_mb=2048 -jobs="$jobs" -workers="$jobs" -print_final_stats=1
+        -rss_limit_mb=2048 "${par[@]}" -print_final_stats=1
     cargo "${tc[@]}" fuzz cmin "$t" "corpus/$t"
 done
 echo "corpus sizes:"

@@ -421,8 +421,9 @@ fn fmt_num(v: f64) -> String {
 
 fn check_rotation(m: &DMat3) -> std::result::Result<(), String> {
     let (err, det) = orthonormality_error(m);
-    // NaN-safe: a NaN error or determinant fails both tests.
-    if !(err <= ROTATION_TOLERANCE) || !(det > 0.0) {
+    // NaN-safe: a NaN error or determinant is not a rotation.
+    let is_rotation = err.is_finite() && err <= ROTATION_TOLERANCE && det.is_finite() && det > 0.0;
+    if !is_rotation {
         let r = rows(m);
         return Err(format!(
             "the matrix {r:?} is not a rotation: max |M^T M - I| = {err:.3e} (tolerance {ROTATION_TOLERANCE:.0e}), determinant {det:.6}"
