@@ -19,5 +19,5 @@ pub mod report;
 pub mod stats;
 
 pub use montage::{MontageOptions, write_montage, write_montage_with};
-pub use report::{Report, ReportRow, Verdict, compare};
-pub use stats::{FrameStats, Summary, frame_stats, summarise};
+pub use report::{Report, ReportRow, Verdict, compare, match_poses};
+pub use stats::{FrameStats, Summary, frame_stats, label_frame_stats, summarise};

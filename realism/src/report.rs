@@ -1,6 +1,8 @@
 //! Real-versus-synthetic comparison of the realism statistics: per statistic the real mean and
 //! range, the synthetic mean, their ratio and a verdict, as a printable table or JSON.
 
+use headpose_core::HeadPose;
+use headpose_core::pose::geodesic_deg;
 use serde::{Deserialize, Serialize};
 
 use crate::stats::{FrameStats, StatSummary, Summary, summarise};
@@ -10,6 +12,17 @@ pub const TOLERANCE: f64 = 0.25;
 
 /// Statistics that must be exactly 1 on every synthetic frame (hard checks, kinect.md Part 3).
 pub const MUST_BE_ONE: [&str; 2] = ["on_table_share", "on_table_share_above_600"];
+
+/// Rows that describe where the head was placed rather than how the sensor behaves: shown and
+/// judged (they tell whether the frames were matched in distance), but not counted in
+/// [`Report::ok`] / [`Report::off`].
+pub const CONTEXT: [&str; 5] = [
+    "head_center_z_mm",
+    "head_center_u_px",
+    "head_center_v_px",
+    "head_disk_radius_px",
+    "head_disk_pixels",
+];
 
 /// Whether a synthetic statistic looks like the real one.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -41,6 +54,8 @@ pub struct ReportRow {
     /// synthetic mean / real mean (`None` when the real mean is 0 or a mean is undefined).
     pub ratio: Option<f64>,
     pub verdict: Verdict,
+    /// A [`CONTEXT`] row (not counted in the totals).
+    pub context: bool,
 }
 
 /// The comparison of every statistic, in [`FrameStats::named_values`] order.
@@ -50,9 +65,10 @@ pub struct Report {
     pub synthetic_frames: usize,
     pub tolerance: f64,
     pub rows: Vec<ReportRow>,
-    /// Number of rows judged ok / off.
+    /// Number of statistics (context rows excluded) judged ok / off / without data.
     pub ok: usize,
     pub off: usize,
+    pub no_data: usize,
 }
 
 /// The verdict of one statistic: "ok" if the synthetic mean is within 25 % of the real mean or
@@ -104,29 +120,39 @@ impl Report {
                 ReportRow {
                     name: r.name.clone(),
                     verdict: verdict(&r.name, r, &s),
+                    context: CONTEXT.contains(&r.name.as_str()),
                     real: r.clone(),
                     synthetic: s,
                     ratio,
                 }
             })
             .collect();
+        let count = |v: Verdict| rows.iter().filter(|r| !r.context && r.verdict == v).count();
         Report {
             real_frames: real.frames,
             synthetic_frames: synthetic.frames,
             tolerance: TOLERANCE,
-            ok: rows.iter().filter(|r| r.verdict == Verdict::Ok).count(),
-            off: rows.iter().filter(|r| r.verdict == Verdict::Off).count(),
+            ok: count(Verdict::Ok),
+            off: count(Verdict::Off),
+            no_data: count(Verdict::NoData),
             rows,
         }
+    }
+
+    /// Whether no statistic (context rows aside) is off.
+    pub fn all_ok(&self) -> bool {
+        self.off == 0
     }
 
     pub fn row(&self, name: &str) -> Option<&ReportRow> {
         self.rows.iter().find(|r| r.name == name)
     }
 
-    /// The rows judged "off".
+    /// The statistics judged "off" (context rows aside).
     pub fn off_rows(&self) -> impl Iterator<Item = &ReportRow> {
-        self.rows.iter().filter(|r| r.verdict == Verdict::Off)
+        self.rows
+            .iter()
+            .filter(|r| !r.context && r.verdict == Verdict::Off)
     }
 
     /// A fixed-width text table: statistic, real mean, real range, synthetic mean, ratio, verdict.
@@ -169,17 +195,40 @@ impl Report {
                 range,
                 r.synthetic.mean.map_or("-".into(), num),
                 r.ratio.map_or("-".into(), |x| format!("{x:.3}")),
-                r.verdict.as_str(),
+                if r.context {
+                    format!("{} (context)", r.verdict.as_str())
+                } else {
+                    r.verdict.as_str().to_string()
+                },
             );
         }
         out += &format!(
-            "{} ok, {} off, {} without data\n",
-            self.ok,
-            self.off,
-            self.rows.len() - self.ok - self.off
+            "{} ok, {} off, {} without data (context rows not counted)\n",
+            self.ok, self.off, self.no_data
         );
         out
     }
+}
+
+/// For each real pose, the index of the synthetic pose closest to it (for montages and for
+/// comparing at matched pose and distance), `None` if `synthetic` is empty. The cost is the
+/// rotation angle between them (degrees) plus the distance between the head centres in cm
+/// (`mm_per_degree = 10`: 1 cm counts like 1 degree).
+pub fn match_poses(real: &[HeadPose], synthetic: &[HeadPose]) -> Vec<Option<usize>> {
+    const MM_PER_DEGREE: f64 = 10.0;
+    real.iter()
+        .map(|r| {
+            synthetic
+                .iter()
+                .map(|s| {
+                    geodesic_deg(&r.rotation, &s.rotation)
+                        + (r.center - s.center).length() / MM_PER_DEGREE
+                })
+                .enumerate()
+                .min_by(|a, b| a.1.total_cmp(&b.1))
+                .map(|(i, _)| i)
+        })
+        .collect()
 }
 
 /// A number in about four significant digits, integers without decimals.
@@ -250,6 +299,24 @@ mod tests {
             ..real.clone()
         };
         assert_eq!(verdict("x", &real, &none), Verdict::NoData);
+    }
+
+    #[test]
+    fn poses_match_the_nearest() {
+        use glam::DVec3;
+        use headpose_core::EulerDeg;
+        let at = |yaw: f64, z: f64| {
+            HeadPose::from_euler(EulerDeg::new(0.0, yaw, 0.0), DVec3::new(0.0, 0.0, z))
+        };
+        let real = [at(10.0, 900.0), at(-30.0, 1200.0)];
+        let synth = [
+            at(-28.0, 1190.0),
+            at(0.0, 900.0),
+            at(12.0, 950.0),
+            at(11.0, 905.0),
+        ];
+        assert_eq!(match_poses(&real, &synth), vec![Some(3), Some(0)]);
+        assert_eq!(match_poses(&real, &[]), vec![None, None]);
     }
 
     #[test]

@@ -15,7 +15,7 @@
 use std::sync::OnceLock;
 
 use glam::DVec3;
-use headpose_core::{DepthImage, Intrinsics};
+use headpose_core::{DepthImage, FrameLabel, Intrinsics};
 use serde::{Deserialize, Serialize};
 
 use crate::morph::{Mask, Rect, disk_rects};
@@ -451,6 +451,11 @@ pub fn frame_stats(depth: &DepthImage, k: &Intrinsics, center_mm: DVec3) -> Fram
     }
     head_stats(&mut st, d, &person, k, center_mm, w, h);
     st
+}
+
+/// [`frame_stats`] of a generated frame, with the intrinsics and head centre of its label.
+pub fn label_frame_stats(depth: &DepthImage, label: &FrameLabel) -> FrameStats {
+    frame_stats(depth, &label.intrinsics, DVec3::from_array(label.center_mm))
 }
 
 fn hole_blob_stats(holes: &Mask, person_px: u64) -> HoleBlobStats {

@@ -326,6 +326,26 @@ proptest! {
     }
 }
 
+proptest! {
+    #[test]
+    fn any_size_and_centre_is_handled(w in 0u32..40, h in 0u32..40, seed in any::<u64>(),
+                                      cx in -100.0f64..100.0, cy in -100.0f64..100.0, cz in -50.0f64..3000.0) {
+        let mut s = seed | 1;
+        let mut d = DepthImage::new(w, h);
+        for v in d.data.iter_mut() {
+            s ^= s << 13; s ^= s >> 7; s ^= s << 17;
+            *v = if s % 3 == 0 { 0 } else { 600 + (s >> 40) as u16 % 800 };
+        }
+        let k = Intrinsics { fx: 50.0, fy: 50.0, cx: w as f64 / 2.0, cy: h as f64 / 2.0, width: w.max(1), height: h.max(1) };
+        let st = frame_stats(&d, &k, DVec3::new(cx, cy, cz));
+        prop_assert!(st.hole_pixels <= st.person_pixels);
+        prop_assert!(st.head_disk_pixels <= (w * h) as u64);
+        let json = serde_json::to_string(&st).unwrap();
+        let back: FrameStats = serde_json::from_str(&json).unwrap();
+        prop_assert_eq!(back.named_values().len(), st.named_values().len());
+    }
+}
+
 #[test]
 fn percentile_examples() {
     assert_eq!(percentile_sorted(&[1.0, 2.0, 3.0, 4.0], 50.0), Some(2.5));
@@ -390,9 +410,14 @@ fn summary_and_report() {
     let table = report.to_table();
     assert!(table.contains("shadow.asymmetry"));
     assert!(table.lines().count() == report.rows.len() + 4, "{table}");
+    assert!(table.contains("(context)"));
+    let counted = report.rows.iter().filter(|r| !r.context).count();
+    assert_eq!(report.ok + report.off + report.no_data, counted);
+    assert!(!report.all_ok());
     let json = serde_json::to_string(&report).unwrap();
     assert!(json.contains("\"verdict\":\"off\""));
     // Identical sets compare ok everywhere there is data.
     let same = compare(&real, &real);
     assert_eq!(same.off, 0);
+    assert!(same.all_ok());
 }
