@@ -21,7 +21,7 @@ pub mod dataset;
 
 pub use dataset::{
     BiwiDataset, BiwiFrame, BiwiLayout, BiwiOptions, BiwiSample, BiwiSequence, PoseSource, Skipped,
-    Split, TEST_SEQUENCES, protocol_split, validation_split,
+    Split, TEST_SEQUENCES, decode_mask_png, open_frame, protocol_split, validation_split,
 };
 
 /// Largest image side accepted in a `depth.bin` or `.cal` (the same bound as
@@ -314,6 +314,7 @@ pub fn read_cal(path: impl AsRef<Path>) -> Result<Calibration> {
 /// Whitespace-separated numbers of a text file, with an error naming the first bad token.
 fn numbers(text: &str) -> std::result::Result<Vec<f64>, String> {
     let mut out = Vec::new();
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     for (i, line) in text.lines().enumerate() {
         for tok in line.split_whitespace() {
             match tok.parse::<f64>() {

@@ -74,8 +74,12 @@ pub fn polhemus(bytes: &[u8]) {
     }
 }
 
-/// ICT-3DHP depth PNG: decode; an accepted image is consistent with its header.
+/// ICT-3DHP depth PNG (and Biwi head-mask PNG): decode; an accepted image is consistent with
+/// its header.
 pub fn depth_png(bytes: &[u8]) {
+    if let Ok((w, h, mask)) = crate::biwi::decode_mask_png(bytes, p()) {
+        assert_eq!(mask.len(), w as usize * h as usize);
+    }
     if let Ok((img, fmt)) = decode_depth_png(bytes, p()) {
         assert_eq!((img.width, img.height), (fmt.width, fmt.height));
         assert_eq!(img.data.len(), img.width as usize * img.height as usize);

@@ -485,3 +485,73 @@ fn ict_naming_variants_mismatches_and_bad_pngs() {
     assert_eq!((ds.len(), ds.skipped.len()), (0, 1));
     assert!(IctDataset::open(Path::new("/nonexistent/ict")).is_err());
 }
+
+#[test]
+fn single_frames_open_from_their_depth_file() {
+    if let Some(dir) = fixture_dir() {
+        let f = biwi::open_frame(dir.join("frame_00200_depth.bin"), None).unwrap();
+        assert_eq!(
+            (f.sequence, f.frame, f.pose_source),
+            (None, 200, PoseSource::Bin)
+        );
+        assert_eq!(f.intrinsics, Intrinsics::KINECT_V1);
+        assert!((f.pose.center - DVec3::new(88.895, -76.886, 909.293)).length() < 1e-3);
+        assert_eq!(f.load_depth().unwrap().valid_count(), 72129);
+        assert_eq!(f.load_mask().unwrap(), None);
+    }
+    let k = Intrinsics::KINECT_V1;
+    let tmp = tempfile::tempdir().unwrap();
+    let (d, p) = frame(&k, 2);
+    let seq = export_biwi_sequence(tmp.path(), 12, k, [(7u32, &d, &p)]).unwrap();
+    let f = biwi::open_frame(seq.join("frame_00007_depth.bin"), None).unwrap();
+    assert_eq!(
+        (f.sequence, f.frame, f.pose_source),
+        (Some(12), 7, PoseSource::Txt)
+    );
+    assert_pose_close(&f.pose, &p, 1e-9, 1e-9);
+    // Errors name the file.
+    let e = biwi::open_frame(seq.join("frame_00008_depth.bin"), None).unwrap_err();
+    assert!(e.to_string().contains("frame_00008_depth.bin"), "{e}");
+    let e = biwi::open_frame(seq.join("depth.cal"), None).unwrap_err();
+    assert!(e.to_string().contains("frame_XXXXX_depth.bin"), "{e}");
+    std::fs::remove_file(seq.join("depth.cal")).unwrap();
+    assert!(biwi::open_frame(seq.join("frame_00007_depth.bin"), None).is_err());
+    assert!(biwi::open_frame(seq.join("frame_00007_depth.bin"), Some(k)).is_ok());
+}
+
+#[test]
+fn head_masks_are_found_beside_the_frames_or_in_head_pose_masks() {
+    let k = Intrinsics::KINECT_V1;
+    let tmp = tempfile::tempdir().unwrap();
+    let hpdb = tmp.path().join("hpdb");
+    let (d, p) = frame(&k, 1);
+    export_biwi_sequence(&hpdb, 5, k, [(1u32, &d, &p), (2, &d, &p)]).unwrap();
+    // An 8-bit mask of the non-zero depth, in head_pose_masks/05/ next to hpdb/.
+    let masks = tmp.path().join("head_pose_masks/05");
+    std::fs::create_dir_all(&masks).unwrap();
+    let bytes: Vec<u8> = d
+        .data
+        .iter()
+        .map(|&v| if v > 0 { 255 } else { 0 })
+        .collect();
+    let mut v = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut v, k.width, k.height);
+        enc.set_color(png::ColorType::Grayscale);
+        enc.set_depth(png::BitDepth::Eight);
+        enc.write_header()
+            .unwrap()
+            .write_image_data(&bytes)
+            .unwrap();
+    }
+    std::fs::write(masks.join("frame_00001_depth_mask.png"), &v).unwrap();
+    let ds = BiwiDataset::open(tmp.path()).unwrap();
+    let frames: Vec<_> = ds.frames().collect();
+    let mask = frames[0].load_mask().unwrap().unwrap();
+    assert_eq!(mask.iter().filter(|&&m| m).count(), d.valid_count());
+    assert_eq!(frames[1].load_mask().unwrap(), None);
+    // A mask of the wrong size is an error naming it.
+    std::fs::write(masks.join("frame_00001_depth_mask.png"), &v[..v.len() / 2]).unwrap();
+    let e = frames[0].load_mask().unwrap_err();
+    assert!(e.to_string().contains("frame_00001_depth_mask.png"), "{e}");
+}

@@ -88,6 +88,26 @@ impl BiwiFrame {
         self.pose.euler()
     }
 
+    /// The head mask (`true` on the head), if the frame has one; its size is checked.
+    pub fn load_mask(&self) -> Result<Option<Vec<bool>>> {
+        let Some(p) = &self.mask_path else {
+            return Ok(None);
+        };
+        let bytes = std::fs::read(p).map_err(|e| Error::io(p, e))?;
+        let (w, h, mask) = decode_mask_png(&bytes, p)?;
+        let k = &self.intrinsics;
+        if (w, h) != (k.width, k.height) {
+            return Err(Error::Layout {
+                path: p.clone(),
+                reason: format!(
+                    "mask is {w}x{h} but depth.cal says {}x{}",
+                    k.width, k.height
+                ),
+            });
+        }
+        Ok(Some(mask))
+    }
+
     /// Decode the depth image, checking its size against the sequence's `depth.cal`.
     pub fn load_depth(&self) -> Result<DepthImage> {
         let img = read_depth_bin(&self.depth_path)?;
@@ -393,6 +413,114 @@ pub fn validation_split(train_sequences: &[u32], fraction: f64) -> Split {
     Split { train, test: val }
 }
 
+/// The ground truth of frame `stem` in `dir`: `stem_pose.txt`, else `stem_pose.bin`.
+fn read_ground_truth(
+    dir: &Path,
+    stem: &str,
+    depth_path: &Path,
+    exists: impl Fn(&str) -> bool,
+) -> Result<(PathBuf, PoseSource, HeadPose)> {
+    let (txt, bin) = (format!("{stem}_pose.txt"), format!("{stem}_pose.bin"));
+    if exists(&txt) {
+        let p = dir.join(&txt);
+        read_pose_txt(&p).map(|pose| (p, PoseSource::Txt, pose))
+    } else if exists(&bin) {
+        let p = dir.join(&bin);
+        std::fs::read(&p)
+            .map_err(|e| Error::io(&p, e))
+            .and_then(|b| parse_pose_bin(&b, &p))
+            .map(|(c, e)| (p, PoseSource::Bin, pose_from_bin(c, e)))
+    } else {
+        Err(Error::Layout {
+            path: depth_path.to_path_buf(),
+            reason: format!("no ground truth: neither {txt} nor {bin} is beside it"),
+        })
+    }
+}
+
+/// One frame from its `frame_XXXXX_depth.bin` alone (what `predict` and `eval` take): the
+/// ground truth from the `pose.txt` (else `pose.bin`) beside it, the camera from the
+/// `depth.cal` beside it (else `default_intrinsics`, else an error), the sequence number from
+/// the folder's name if it is made of digits.
+pub fn open_frame(
+    depth_path: impl AsRef<Path>,
+    default_intrinsics: Option<Intrinsics>,
+) -> Result<BiwiFrame> {
+    let depth_path = depth_path.as_ref();
+    let bad = |reason: String| Error::Layout {
+        path: depth_path.to_path_buf(),
+        reason,
+    };
+    let name = depth_path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let frame = frame_number(&name, "_depth.bin")
+        .ok_or_else(|| bad("not a Biwi depth file name (frame_XXXXX_depth.bin)".into()))?;
+    if !depth_path.is_file() {
+        return Err(bad("no such file".into()));
+    }
+    let dir = depth_path.parent().unwrap_or(Path::new("."));
+    let cal_path = dir.join("depth.cal");
+    let intrinsics = if cal_path.is_file() {
+        read_cal(&cal_path)?.intrinsics
+    } else {
+        default_intrinsics.ok_or_else(|| Error::Layout {
+            path: cal_path.clone(),
+            reason: "missing: a Biwi frame's folder has a depth.cal (or pass default intrinsics)"
+                .into(),
+        })?
+    };
+    let stem = &name[..name.len() - "_depth.bin".len()];
+    let (pose_path, pose_source, pose) =
+        read_ground_truth(dir, stem, depth_path, |n| dir.join(n).is_file())?;
+    let mask_path = Some(dir.join(format!("{stem}_depth_mask.png"))).filter(|p| p.is_file());
+    let sequence = dir
+        .file_name()
+        .and_then(|n| crate::digits_name(&n.to_string_lossy()));
+    Ok(BiwiFrame {
+        sequence,
+        frame,
+        depth_path: depth_path.to_path_buf(),
+        pose_path,
+        pose_source,
+        mask_path,
+        pose,
+        intrinsics,
+    })
+}
+
+/// Decode a head mask PNG (any bit depth or colour type): `true` where the first channel is
+/// non-zero.
+pub fn decode_mask_png(bytes: &[u8], path: &Path) -> Result<(u32, u32, Vec<bool>)> {
+    let bad = |reason: String| Error::Png {
+        path: path.into(),
+        reason,
+    };
+    let mut dec = png::Decoder::new(std::io::Cursor::new(bytes));
+    dec.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
+    let mut reader = dec.read_info().map_err(|e| bad(e.to_string()))?;
+    let (w, h) = (reader.info().width, reader.info().height);
+    if w as u64 * h as u64 > 8192 * 8192 {
+        return Err(bad(format!("implausible size {w}x{h}")));
+    }
+    let mut buf = vec![0u8; reader.output_buffer_size()];
+    let frame = reader
+        .next_frame(&mut buf)
+        .map_err(|e| bad(e.to_string()))?;
+    let channels = frame.color_type.samples();
+    let data = &buf[..frame.buffer_size()];
+    let px = w as usize * h as usize;
+    if data.len() != px * channels {
+        return Err(bad("pixel data does not match the image size".into()));
+    }
+    Ok((
+        w,
+        h,
+        data.chunks_exact(channels).map(|c| c[0] != 0).collect(),
+    ))
+}
+
 fn open_sequence(
     id: Option<u32>,
     dir: &Path,
@@ -429,22 +557,7 @@ fn open_sequence(
         };
         // Ground truth beside it, with the same spelling of the frame number.
         let stem = &name[..name.len() - "_depth.bin".len()];
-        let (txt, bin) = (format!("{stem}_pose.txt"), format!("{stem}_pose.bin"));
-        let read = if files.contains(txt.as_str()) {
-            let p = dir.join(&txt);
-            read_pose_txt(&p).map(|pose| (p, PoseSource::Txt, pose))
-        } else if files.contains(bin.as_str()) {
-            let p = dir.join(&bin);
-            std::fs::read(&p)
-                .map_err(|e| Error::io(&p, e))
-                .and_then(|b| parse_pose_bin(&b, &p))
-                .map(|(c, e)| (p, PoseSource::Bin, pose_from_bin(c, e)))
-        } else {
-            Err(Error::Layout {
-                path: path.clone(),
-                reason: format!("no ground truth: neither {txt} nor {bin} is beside it"),
-            })
-        };
+        let read = read_ground_truth(dir, stem, path, |n| files.contains(n));
         let read = read.and_then(|r| {
             if opts.validate_depth {
                 read_depth_bin(path).map(|_| r)
