@@ -191,3 +191,73 @@ fn montage_of_the_real_frames() {
     headpose_realism::write_montage(&tiles, &path).unwrap();
     assert!(std::fs::metadata(&path).unwrap().len() > 1000);
 }
+
+/// The path `gen stats` takes for synthetic frames: a dataset folder (labels + 16-bit PNGs) read
+/// with `headpose_core::Dataset`, here made of the real frames themselves, so every statistic
+/// must come out identical and the report all "ok".
+#[test]
+fn dataset_round_trip_compares_equal() {
+    use headpose_core::{Convention, FrameLabel, HeadPose, dataset};
+    let Some(dir) = fixtures() else { return };
+    let tmp = tempfile::tempdir().unwrap();
+    let k = Intrinsics::KINECT_V1;
+    let mut labels = String::new();
+    let mut real = Vec::new();
+    for (i, id) in ["00100", "00200", "00300"].iter().enumerate() {
+        let d = read_depth_bin(&dir.join(format!("frame_{id}_depth.bin")));
+        let (c, e) =
+            headpose_realdata::biwi::read_pose_bin(dir.join(format!("frame_{id}_pose.bin")))
+                .unwrap();
+        real.push(frame_stats(&d, &k, c));
+        let file = dataset::frame_file(i as u64);
+        let path = tmp.path().join(&file);
+        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+        d.write_png(&path).unwrap();
+        let pose = HeadPose::from_euler(e, c);
+        let uv = k.project(c).unwrap();
+        let label = FrameLabel {
+            id: i as u64,
+            file,
+            pitch: e.pitch,
+            yaw: e.yaw,
+            roll: e.roll,
+            convention: Convention::PROJECT,
+            rotation: pose.rotation_rows(),
+            center_mm: c.to_array(),
+            center_px: [uv.x, uv.y],
+            intrinsics: k,
+            mesh: "biwi".into(),
+            identity: 0,
+            seed: 0,
+            exr: None,
+            sensor: serde_json::Value::Null,
+            expressions: Vec::new(),
+        };
+        labels += &serde_json::to_string(&label).unwrap();
+        labels.push('\n');
+    }
+    std::fs::write(tmp.path().join(dataset::LABELS_FILE), labels).unwrap();
+    let ds = headpose_core::Dataset::open(tmp.path()).unwrap();
+    let synth: Vec<FrameStats> = ds
+        .labels
+        .iter()
+        .map(|l| headpose_realism::label_frame_stats(&ds.load_depth(l).unwrap(), l))
+        .collect();
+    // Equal up to the last bit of the head centre (serde_json's default float parser may be one
+    // ulp off on the label's centre).
+    for (a, b) in synth.iter().zip(&real) {
+        for ((name, x), (_, y)) in a.named_values().into_iter().zip(b.named_values()) {
+            let (x, y) = (x.unwrap(), y.unwrap());
+            assert!(
+                (x - y).abs() <= 1e-12 * y.abs().max(1.0),
+                "{name}: {x} vs {y}"
+            );
+        }
+    }
+    let report = headpose_realism::compare(&real, &synth);
+    assert!(report.all_ok(), "{}", report.to_table());
+    assert_eq!(report.no_data, 0);
+    let poses: Vec<HeadPose> = ds.labels.iter().map(|l| l.pose()).collect();
+    let m = headpose_realism::match_poses(&poses, &poses);
+    assert_eq!(m, vec![Some(0), Some(1), Some(2)]);
+}
