@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # Fuzz the real-data parsers with cargo-fuzz (libFuzzer), each target for a bounded time, then
 # minimise the corpus so it can be committed (it is replayed by `cargo test`, tests/corpus.rs).
+# Hand-written seeds live in seeds/TARGET/ (read, never minimised away); what the fuzzer finds goes
+# to corpus/TARGET/.
 #
 #   realdata/scripts/fuzz.sh [SECONDS_PER_TARGET] [TARGET...]
 #
@@ -32,7 +34,7 @@ fi
 for t in "${targets[@]}"; do
     echo "== $t: ${secs}s"
     mkdir -p "corpus/$t"
-    cargo "${tc[@]}" fuzz run "$t" "corpus/$t" -- -max_total_time="$secs" -max_len=4096 \
+    cargo "${tc[@]}" fuzz run "$t" "corpus/$t" "seeds/$t" -- -max_total_time="$secs" -max_len=4096 \
         -rss_limit_mb=2048 "${par[@]}" -print_final_stats=1
     cargo "${tc[@]}" fuzz cmin "$t" "corpus/$t"
 done

@@ -1,4 +1,5 @@
-//! Replays every input the fuzzer kept (`fuzz/corpus/<target>/*`) and every saved crash
+//! Replays the seeds (`fuzz/seeds/<target>/*`), every input the fuzzer kept
+//! (`fuzz/corpus/<target>/*`) and every saved crash
 //! (`fuzz/regressions/*`, and `fuzz/artifacts/<target>/*` where a local run left some) through
 //! every parser, with the same invariants as the fuzz targets (`src/fuzz_checks.rs`).
 
@@ -30,7 +31,7 @@ fn fuzz_corpus_replays_without_a_panic() {
         corpus.display()
     );
     let mut files = Vec::new();
-    for sub in ["corpus", "regressions", "artifacts"] {
+    for sub in ["seeds", "corpus", "regressions", "artifacts"] {
         files_under(&fuzz.join(sub), &mut files);
     }
     files.sort();
