@@ -14,6 +14,37 @@
 //! `shared/reference/datasets.md` §1, §2 and §4. Frames of both datasets convert to the project's
 //! [`headpose_core::FrameLabel`] plus a [`headpose_core::DepthImage`], so the trainer can treat
 //! real data like generated data.
+//!
+//! ```
+//! use glam::DVec3;
+//! use headpose_core::{DepthImage, EulerDeg, HeadPose, Intrinsics};
+//! use headpose_realdata::biwi::{BiwiDataset, validation_split};
+//! use headpose_realdata::export::BiwiWriter;
+//!
+//! let root = tempfile::tempdir().unwrap();
+//! let k = Intrinsics::KINECT_V1;
+//! let pose = HeadPose::from_euler(EulerDeg::new(-10.0, 20.0, 5.0), DVec3::new(30.0, -40.0, 950.0));
+//! let mut depth = DepthImage::new(k.width, k.height);
+//! depth.data[240 * 640 + 320] = 950;
+//! for seq in [1, 11, 12, 13] {
+//!     let mut w = BiwiWriter::create(root.path().join("hpdb"), seq, k).unwrap();
+//!     w.write_frame(3, &depth, &pose).unwrap();
+//! }
+//!
+//! let ds = BiwiDataset::open(root.path()).unwrap();
+//! let split = ds.protocol_split(); // test on 11 and 12
+//! assert_eq!(split.test, vec![11, 12]);
+//! let val = validation_split(&split.train, 0.5); // whole sequences, by subject
+//! let (train, skipped) = ds.load_all(ds.frames_of(&val.train), true).unwrap();
+//! assert!(skipped.is_empty());
+//! let label = &train[0].label; // a headpose_core::FrameLabel, angles from the matrix
+//! assert!((label.yaw - 20.0).abs() < 1e-6);
+//! assert_eq!(train[0].depth, depth);
+//! ```
+//!
+//! `FrameLabel::file` of a real frame is relative to the dataset root but names a `depth.bin`
+//! (Biwi) or the dataset's PNG (ICT-3DHP): load depth through this crate ([`biwi::BiwiFrame`],
+//! [`ict3dhp::IctFrame`]), not through `headpose_core::Dataset`.
 
 pub mod biwi;
 pub mod error;
