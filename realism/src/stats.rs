@@ -9,6 +9,16 @@
 //! - head disk: the pixels within `fx * 100 / Z` px of the projected head centre;
 //! - horizontal (vertical) pairs: horizontally (vertically) adjacent pixels, both valid and in `P`.
 //!
+//! Where the wording leaves a choice, the one taken (all reproduce Part 4 exactly):
+//! - shadow gaps: consecutive valid pixels of a row are consecutive among *all* valid pixels, then
+//!   both must be in `P`; the width-ratio median is over the gaps with g >= 1 of both sides;
+//! - the head disk and its tiles are clipped to the image; a tile is inside the disk when all its
+//!   49 pixel centres are;
+//! - `abs_dk`: the raw shift of a value is the smallest k producing it (values are unique per k
+//!   above about 588 mm, so this only matters closer than that);
+//! - the silhouette `M` keeps the components of >= 2000 px only (no largest-component fallback,
+//!   so it is empty for a frame without one, and its ratios are `None`).
+//!
 //! Statistics that are undefined for a frame (a share with an empty denominator, a median of no
 //! samples) are `None` (JSON `null`), and [`summarise`] leaves them out.
 
