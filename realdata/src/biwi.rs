@@ -21,7 +21,8 @@ pub mod dataset;
 
 pub use dataset::{
     BiwiDataset, BiwiFrame, BiwiLayout, BiwiOptions, BiwiSample, BiwiSequence, PoseSource, Skipped,
-    Split, TEST_SEQUENCES, decode_mask_png, open_frame, protocol_split, validation_split,
+    Split, TEST_SEQUENCES, decode_mask_png, open_frame, protocol_split, sequence_of,
+    validation_split,
 };
 
 /// Largest image side accepted in a `depth.bin` or `.cal` (the same bound as

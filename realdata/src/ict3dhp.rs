@@ -266,6 +266,11 @@ pub fn read_depth_png(path: impl AsRef<Path>) -> Result<DepthImage> {
     decode_depth_png(&bytes, path).map(|(img, _)| img)
 }
 
+/// The ICT-3DHP sequence of a label made by this crate (`mesh` is `ict3dhp:NN`).
+pub fn sequence_of(label: &FrameLabel) -> Option<u32> {
+    label.mesh.strip_prefix("ict3dhp:")?.parse().ok()
+}
+
 /// One frame: the i-th depth PNG (by frame number) with the i-th line of `polhemusNorm.csv`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct IctFrame {
@@ -477,6 +482,11 @@ impl IctDataset {
 
     pub fn labels(&self) -> Vec<FrameLabel> {
         self.frames().map(|f| f.label(&self.root)).collect()
+    }
+
+    /// Depth of a frame given only its label: `root/label.file`, size checked.
+    pub fn load_depth(&self, label: &FrameLabel) -> Result<DepthImage> {
+        crate::load_label_depth(&self.root, label)
     }
 
     pub fn load(&self, frame: &IctFrame) -> Result<IctSample> {

@@ -94,6 +94,44 @@ pub(crate) fn label_for(
     }
 }
 
+/// Read a real depth file by its extension: `.bin` as a Biwi `depth.bin`, `.png` as a 16-bit
+/// depth PNG (millimetres).
+pub fn read_depth_file(path: impl AsRef<Path>) -> Result<headpose_core::DepthImage> {
+    let path = path.as_ref();
+    let ext = path
+        .extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase());
+    match ext.as_deref() {
+        Some("bin") => biwi::read_depth_bin(path),
+        Some("png") => ict3dhp::read_depth_png(path),
+        _ => Err(Error::Layout {
+            path: path.into(),
+            reason: "unknown depth file type: expected a Biwi .bin or a 16-bit .png".into(),
+        }),
+    }
+}
+
+/// The depth of a label made by this crate, from `root/label.file`, its size checked against
+/// the label's camera.
+pub(crate) fn load_label_depth(
+    root: &Path,
+    label: &FrameLabel,
+) -> Result<headpose_core::DepthImage> {
+    let path = root.join(&label.file);
+    let img = read_depth_file(&path)?;
+    let k = &label.intrinsics;
+    if (img.width, img.height) != (k.width, k.height) {
+        return Err(Error::Layout {
+            path,
+            reason: format!(
+                "image is {}x{} but its label says {}x{}",
+                img.width, img.height, k.width, k.height
+            ),
+        });
+    }
+    Ok(img)
+}
+
 /// `path` relative to `root` where it is inside it, with `/` separators.
 pub(crate) fn relative_file(path: &Path, root: &Path) -> String {
     path.strip_prefix(root)

@@ -157,6 +157,12 @@ fn biwi_export_load_round_trip_in_every_accepted_layout() {
                 assert!((l.pitch - e.pitch).abs() < 1e-3 && (l.yaw - e.yaw).abs() < 1e-3);
             }
         }
+        // Labels alone are enough to split and load.
+        for l in ds.labels() {
+            let s = biwi::sequence_of(&l).unwrap();
+            assert!([3, 11, 15].contains(&s));
+            assert_eq!(ds.load_depth(&l).unwrap().width, 640);
+        }
         let split = ds.protocol_split();
         assert_eq!(split.test, vec![11]);
         assert_eq!(split.train, vec![3, 15]);
@@ -395,6 +401,10 @@ fn ict_export_load_round_trip() {
     }
     let (samples, skipped) = ds.load_all(ds.frames(), false).unwrap();
     assert_eq!((samples.len(), skipped.len()), (6, 0));
+    for (l, s) in ds.labels().iter().zip(&samples) {
+        assert_eq!(&ds.load_depth(l).unwrap(), &s.depth);
+        assert!([Some(2), Some(4)].contains(&ict3dhp::sequence_of(l)));
+    }
     // A single sequence folder opens too.
     let one = IctDataset::open(tmp.path().join("04")).unwrap();
     assert_eq!(one.len(), 3);

@@ -41,6 +41,11 @@ pub fn identity(sequence: Option<u32>) -> u32 {
     }
 }
 
+/// The Biwi sequence of a label made by this crate (`mesh` is `biwi:NN`).
+pub fn sequence_of(label: &FrameLabel) -> Option<u32> {
+    label.mesh.strip_prefix("biwi:")?.parse().ok()
+}
+
 /// Where the ground truth of a frame came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PoseSource {
@@ -326,6 +331,12 @@ impl BiwiDataset {
     /// Labels of all frames, in the project's format.
     pub fn labels(&self) -> Vec<FrameLabel> {
         self.frames().map(|f| f.label(&self.root)).collect()
+    }
+
+    /// Depth of a frame given only its label (as `headpose_core::Dataset::load_depth` does for
+    /// generated data): `root/label.file`, size checked against the label's camera.
+    pub fn load_depth(&self, label: &FrameLabel) -> Result<DepthImage> {
+        crate::load_label_depth(&self.root, label)
     }
 
     /// Load one frame: label and depth.
