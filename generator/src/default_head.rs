@@ -149,15 +149,21 @@ pub const LON: usize = 128;
 
 /// Build the default head of `identity` (0 is the average person), in the head frame.
 pub fn build(identity: u32) -> Mesh {
+    build_with(identity, LAT, LON)
+}
+
+/// The default head at another grid resolution (benchmarks of cost against triangle count).
+pub fn build_with(identity: u32, lat: usize, lon: usize) -> Mesh {
+    let (lat, lon) = (lat.max(3), lon.max(3));
     let s = Shape::of_identity(identity);
     let centre = Vec3::new(0.0, -20.0, -70.0);
-    let mut positions = Vec::with_capacity(LAT * LON);
-    let mut mats = Vec::with_capacity(LAT * LON);
-    for i in 0..LAT {
+    let mut positions = Vec::with_capacity(lat * lon);
+    let mut mats = Vec::with_capacity(lat * lon);
+    for i in 0..lat {
         // Latitude from straight up to straight down.
-        let theta = std::f32::consts::PI * i as f32 / (LAT - 1) as f32;
-        for j in 0..LON {
-            let phi = std::f32::consts::TAU * j as f32 / LON as f32;
+        let theta = std::f32::consts::PI * i as f32 / (lat - 1) as f32;
+        for j in 0..lon {
+            let phi = std::f32::consts::TAU * j as f32 / lon as f32;
             let dir = Vec3::new(
                 theta.sin() * phi.sin(),
                 theta.cos(),
@@ -182,12 +188,12 @@ pub fn build(identity: u32) -> Mesh {
             mats.push(m);
         }
     }
-    let mut triangles = Vec::with_capacity(2 * (LAT - 1) * LON);
-    let mut materials = Vec::with_capacity(2 * (LAT - 1) * LON);
-    let idx = |i: usize, j: usize| (i * LON + j % LON) as u32;
+    let mut triangles = Vec::with_capacity(2 * (lat - 1) * lon);
+    let mut materials = Vec::with_capacity(2 * (lat - 1) * lon);
+    let idx = |i: usize, j: usize| (i * lon + j % lon) as u32;
     let head_centre = Vec3::new(centre.x, -centre.y, -centre.z);
-    for i in 0..LAT - 1 {
-        for j in 0..LON {
+    for i in 0..lat - 1 {
+        for j in 0..lon {
             let q = [idx(i, j), idx(i, j + 1), idx(i + 1, j + 1), idx(i + 1, j)];
             for t in [[q[0], q[1], q[2]], [q[0], q[2], q[3]]] {
                 let [a, b, c] = t.map(|k| positions[k as usize]);

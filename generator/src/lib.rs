@@ -1,7 +1,13 @@
 //! The synthetic depth-data generator: head meshes rendered at sampled poses through a
 //! Kinect-style sensor model into labelled datasets.
+pub mod bench;
+pub mod config;
 pub mod default_head;
+pub mod frame;
+pub mod head;
 pub mod ict;
 pub mod mesh;
 pub mod raster;
 pub mod sample;
+pub mod sensor;
+pub mod writer;

@@ -1,1 +1,327 @@
-fn main() {}
+//! `gen`: write labelled synthetic depth datasets of heads (and benchmark the generator).
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Parser, Subcommand};
+use headgen::bench::{Stage, measure};
+use headgen::config::GenConfig;
+use headgen::head::{ExpressionSampling, HeadSource};
+use headgen::sample::{Placement, PoseDistribution, Range};
+use headgen::sensor::{KinectV1, Sensor};
+use headgen::writer::{Shard, generate};
+use headpose_core::CameraPreset;
+use indicatif::{ProgressBar, ProgressStyle};
+
+/// Synthetic Kinect-style depth frames of heads at sampled poses, with labels.
+///
+/// Writes DIR/depth/NNNNNN/NNNNNNNNN.png (16-bit grayscale, millimetres, 0 = no data),
+/// DIR/labels.jsonl (one JSON record a frame: angles in the Fanelli convention
+/// R = Rx(pitch) Ry(yaw) Rz(roll), the rotation matrix, head centre in mm and pixels,
+/// intrinsics, identity, seed) and DIR/config.json. Re-running the same command into a partly
+/// written folder resumes it; a larger --count extends it.
+#[derive(Debug, Parser)]
+#[command(name = "gen", version, args_conflicts_with_subcommands = true)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+    #[command(flatten)]
+    generate: GenArgs,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Measure generator throughput (frames/s) by stage, threads, triangles and resolution.
+    Bench(BenchArgs),
+}
+
+#[derive(Debug, Args)]
+struct SceneArgs {
+    /// Head meshes: `default` (embedded procedural head, a weak fallback), an ICT FaceKit folder
+    /// (FaceXModel/ or its parent), or one .obj/.gltf/.glb file (cm, +Y up, facing +Z).
+    #[arg(long, default_value = "default", env = "HEADPOSE_MESHES")]
+    meshes: String,
+    /// Camera: kinect-v1 (Biwi), ict3dhp, kinect-v2, or custom:fx,fy,cx,cy,width,height.
+    #[arg(long, default_value = "kinect-v1")]
+    camera: CameraPreset,
+    /// Sensor model: kinect-v1, kinect-v1-random (per-frame domain randomisation), or clean.
+    #[arg(long, default_value = "kinect-v1")]
+    sensor: String,
+    /// Shorthand for --sensor clean: the ideal depth, no sensor effects.
+    #[arg(long)]
+    clean: bool,
+    /// Identity numbers to draw from, START..END (END exclusive). Identity N is the same person
+    /// in every dataset, so disjoint ranges give disjoint people (e.g. 1000..1100 for a test set).
+    #[arg(long, default_value = "0..100")]
+    identities: String,
+    /// Spread of the ICT identity weights (1 = the model's own).
+    #[arg(long, default_value_t = 1.0)]
+    identity_scale: f32,
+    /// Expressions mixed per frame (ICT only; 0 = neutral).
+    #[arg(long, default_value_t = 3)]
+    expressions: usize,
+    /// Pose distribution: uniform (within the ranges) or biwi (truncated normal, mostly frontal).
+    #[arg(long, default_value = "uniform")]
+    poses: String,
+    /// Pitch range in degrees (A..B or +-A).
+    #[arg(long, default_value = "+-60", allow_hyphen_values = true)]
+    pitch: Range,
+    /// Yaw range in degrees.
+    #[arg(long, default_value = "+-75", allow_hyphen_values = true)]
+    yaw: Range,
+    /// Roll range in degrees.
+    #[arg(long, default_value = "+-50", allow_hyphen_values = true)]
+    roll: Range,
+    /// Head-centre distance range in mm.
+    #[arg(long, default_value = "700..1300")]
+    distance: Range,
+    /// Draw back faces too (for meshes with inconsistent winding).
+    #[arg(long)]
+    two_sided: bool,
+}
+
+#[derive(Debug, Args)]
+struct GenArgs {
+    /// Number of frames in the dataset (all shards together).
+    #[arg(long)]
+    count: Option<u64>,
+    /// Output folder.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Dataset seed: frame N is a pure function of (settings, seed, N).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Write only shard I of N (0-based, frames with id % N == I); shards of one run may share a
+    /// folder and together hold exactly the unsharded dataset.
+    #[arg(long)]
+    shard: Option<Shard>,
+    /// Also write the ideal float depth (mm) as EXR beside each PNG.
+    #[arg(long)]
+    exr: bool,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// No progress bar.
+    #[arg(long, short)]
+    quiet: bool,
+    #[command(flatten)]
+    scene: SceneArgs,
+}
+
+#[derive(Debug, Args)]
+struct BenchArgs {
+    /// Frames per measurement.
+    #[arg(long, default_value_t = 400)]
+    frames: u64,
+    /// Thread counts to measure, comma separated.
+    #[arg(long, default_value = "1,2", value_delimiter = ',')]
+    threads: Vec<usize>,
+    /// Also sweep triangle count (default head at several grid sizes) and resolution.
+    #[arg(long)]
+    sweep: bool,
+    #[command(flatten)]
+    scene: SceneArgs,
+}
+
+fn main() -> ExitCode {
+    match run() {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run() -> Result<()> {
+    let cli = Cli::parse();
+    match cli.command {
+        Some(Command::Bench(b)) => bench(b),
+        None => gen_dataset(cli.generate),
+    }
+}
+
+fn parse_identities(s: &str) -> Result<std::ops::Range<u32>> {
+    let (a, b) = s
+        .split_once("..")
+        .with_context(|| format!("--identities `{s}`: expected START..END, e.g. 0..100"))?;
+    let a: u32 = a
+        .trim()
+        .parse()
+        .with_context(|| format!("--identities `{s}`: bad start"))?;
+    let b: u32 = b
+        .trim()
+        .parse()
+        .with_context(|| format!("--identities `{s}`: bad end"))?;
+    if b <= a {
+        bail!("--identities `{s}` is empty: END must be greater than START");
+    }
+    if b - a > 5000 {
+        bail!("--identities `{s}`: at most 5000 identities per dataset (each is kept in memory)");
+    }
+    Ok(a..b)
+}
+
+fn build_config(
+    scene: &SceneArgs,
+    count: u64,
+    seed: u64,
+    exr: bool,
+) -> Result<(GenConfig, HeadSource)> {
+    let sensor = match (scene.clean, scene.sensor.as_str()) {
+        (true, _) | (_, "clean") => Sensor::Clean,
+        (_, "kinect-v1") => Sensor::KinectV1(KinectV1::default()),
+        (_, "kinect-v1-random") => Sensor::KinectV1(KinectV1::randomised()),
+        (_, other) => bail!("--sensor `{other}`: expected kinect-v1, kinect-v1-random or clean"),
+    };
+    let poses = PoseDistribution::named(&scene.poses, scene.pitch, scene.yaw, scene.roll)
+        .with_context(|| format!("--poses `{}`: expected uniform or biwi", scene.poses))?;
+    if scene.distance.min < 300.0 {
+        bail!("--distance must stay above 300 mm (the Kinect sees nothing nearer)");
+    }
+    let intrinsics = scene.camera.intrinsics();
+    let mut identities = parse_identities(&scene.identities)?;
+    let static_mesh = scene.meshes != "default" && !std::path::Path::new(&scene.meshes).is_dir();
+    if static_mesh {
+        identities = 0..1;
+    }
+    let source = HeadSource::load(&scene.meshes, identities.clone(), scene.identity_scale)
+        .with_context(|| format!("loading head meshes from `{}`", scene.meshes))?;
+    let cfg = GenConfig {
+        count,
+        seed,
+        camera: scene.camera,
+        intrinsics,
+        meshes: scene.meshes.clone(),
+        identities: [identities.start, identities.end],
+        identity_scale: scene.identity_scale,
+        expressions: ExpressionSampling {
+            count: scene.expressions,
+            ..ExpressionSampling::default()
+        },
+        poses,
+        placement: Placement {
+            distance_mm: scene.distance,
+            ..Placement::default()
+        },
+        sensor,
+        exr,
+        two_sided: scene.two_sided,
+    };
+    Ok((cfg, source))
+}
+
+fn gen_dataset(a: GenArgs) -> Result<()> {
+    let count = a
+        .count
+        .context("--count N is required (e.g. gen --count 1000 --out data/)")?;
+    let out = a.out.clone().context("--out DIR is required")?;
+    if count == 0 {
+        bail!("--count must be at least 1");
+    }
+    if let Some(t) = a.threads {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(t.max(1))
+            .build_global()
+            .context("setting up worker threads")?;
+    }
+    let (cfg, source) = build_config(&a.scene, count, a.seed, a.exr)?;
+    let shard = a.shard.unwrap_or(Shard::ALL);
+    let bar = if a.quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(0).with_style(
+            ProgressStyle::with_template("{bar:40} {pos}/{len} frames  {per_sec}  eta {eta}")
+                .expect("valid template"),
+        )
+    };
+    let progress = |done: u64, total: u64| {
+        bar.set_length(total);
+        bar.set_position(done);
+    };
+    let summary = generate(&cfg, &source, &out, shard, &progress)
+        .with_context(|| format!("writing the dataset into {}", out.display()))?;
+    bar.finish_and_clear();
+    if summary.resumed > 0 {
+        println!("resumed: {} frames were already there", summary.resumed);
+    }
+    println!(
+        "{} frames in {:.1} s: {:.0} frames/s; {} on disk in {} ({})",
+        summary.written,
+        summary.seconds,
+        summary.frames_per_second(),
+        human_bytes(summary.bytes_on_disk),
+        out.display(),
+        summary.labels_path.file_name().unwrap().to_string_lossy()
+    );
+    Ok(())
+}
+
+fn human_bytes(b: u64) -> String {
+    let units = ["B", "KiB", "MiB", "GiB", "TiB"];
+    let mut v = b as f64;
+    let mut u = 0;
+    while v >= 1024.0 && u < units.len() - 1 {
+        v /= 1024.0;
+        u += 1;
+    }
+    format!("{v:.1} {}", units[u])
+}
+
+fn bench(b: BenchArgs) -> Result<()> {
+    let (cfg, source) = build_config(&b.scene, b.frames, 1, false)?;
+    println!(
+        "gen bench: {} ({} triangles), {}x{}, sensor {}, {} frames per figure, {} cores",
+        source.name,
+        source.triangles.len(),
+        cfg.intrinsics.width,
+        cfg.intrinsics.height,
+        cfg.sensor.name(),
+        b.frames,
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    );
+    println!(
+        "{:<20} {:>8} {:>12} {:>12}",
+        "stage", "threads", "frames/s", "ms/frame"
+    );
+    for stage in [Stage::Render, Stage::RenderSensor, Stage::RenderSensorPng] {
+        for &t in &b.threads {
+            let fps = measure(&cfg, &source, stage, b.frames, t);
+            println!(
+                "{:<20} {:>8} {:>12.0} {:>12.3}",
+                stage.name(),
+                t,
+                fps,
+                1000.0 * t as f64 / fps
+            );
+        }
+    }
+    if b.sweep {
+        println!("\nrender only, 1 thread, default head:");
+        println!(
+            "{:>10} {:>12} {:>12} {:>12}",
+            "triangles", "resolution", "frames/s", "ms/frame"
+        );
+        for (lat, lon) in [(31, 32), (61, 64), (121, 128), (241, 256), (481, 512)] {
+            let mut scene_cfg = cfg.clone();
+            scene_cfg.meshes = "default".into();
+            let mut src = HeadSource::load("default", 0..1, 1.0)?;
+            let m = headgen::default_head::build_with(0, lat, lon);
+            src.set_single_mesh(m);
+            for scale in [0.5, 1.0, 2.0] {
+                let mut c = scene_cfg.clone();
+                c.intrinsics = cfg.intrinsics.scaled(scale);
+                let fps = measure(&c, &src, Stage::Render, b.frames, 1);
+                println!(
+                    "{:>10} {:>12} {:>12.0} {:>12.3}",
+                    src.triangles.len(),
+                    format!("{}x{}", c.intrinsics.width, c.intrinsics.height),
+                    fps,
+                    1000.0 / fps
+                );
+            }
+        }
+    }
+    Ok(())
+}

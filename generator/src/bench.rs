@@ -1,0 +1,84 @@
+//! Throughput benchmark of the generator stages (`gen bench`): frames/s of rendering, rendering
+//! plus the sensor model, and plus PNG encoding, by thread count, triangle count and resolution.
+//! Numbers come from the machine it runs on; nothing here is asserted.
+
+use std::time::Instant;
+
+use headpose_core::depth::PngSpeed;
+use rayon::prelude::*;
+
+use crate::config::GenConfig;
+use crate::frame::{FrameSpec, Renderer};
+use crate::head::HeadSource;
+use crate::sensor::{SceneView, sense};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stage {
+    Render,
+    RenderSensor,
+    RenderSensorPng,
+}
+
+impl Stage {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Stage::Render => "render",
+            Stage::RenderSensor => "render+sensor",
+            Stage::RenderSensorPng => "render+sensor+png",
+        }
+    }
+}
+
+/// Frames per second of `frames` frames of `cfg` at `stage` on `threads` threads.
+pub fn measure(
+    cfg: &GenConfig,
+    source: &HeadSource,
+    stage: Stage,
+    frames: u64,
+    threads: usize,
+) -> f64 {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .expect("thread pool");
+    let specs: Vec<FrameSpec> = (0..frames)
+        .map(|id| FrameSpec::draw(cfg, source, id))
+        .collect();
+    pool.install(|| {
+        // Warm-up: one frame per thread.
+        specs.par_iter().take(threads).for_each_init(
+            || Renderer::new(cfg),
+            |r, s| {
+                r.rasterize(cfg, source, s);
+            },
+        );
+        let t = Instant::now();
+        let sink: usize = specs
+            .par_iter()
+            .map_init(
+                || Renderer::new(cfg),
+                |r, s| {
+                    r.rasterize(cfg, source, s);
+                    if stage == Stage::Render {
+                        return r.target.bounds().map_or(0, |b| b.0 as usize);
+                    }
+                    let view = SceneView {
+                        target: &r.target,
+                        verts_cam: r.camera_vertices(),
+                        triangles: &source.triangles,
+                        materials: &source.materials,
+                        k: &cfg.intrinsics,
+                    };
+                    let (img, _) = sense(&cfg.sensor, &view, s.seed);
+                    if stage == Stage::RenderSensorPng {
+                        img.to_png_bytes(PngSpeed::Fast).len()
+                    } else {
+                        img.data[img.data.len() / 2] as usize
+                    }
+                },
+            )
+            .sum();
+        std::hint::black_box(sink);
+        frames as f64 / t.elapsed().as_secs_f64()
+    })
+}

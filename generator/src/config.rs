@@ -1,0 +1,43 @@
+//! The generator configuration: everything that decides a dataset's content, written as
+//! `config.json` beside it and checked when a run resumes into the same folder.
+
+use headpose_core::{CameraPreset, Intrinsics};
+use serde::{Deserialize, Serialize};
+
+use crate::head::ExpressionSampling;
+use crate::sample::{Placement, PoseDistribution};
+use crate::sensor::Sensor;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GenConfig {
+    /// Frames in the whole (unsharded) dataset.
+    pub count: u64,
+    pub seed: u64,
+    pub camera: CameraPreset,
+    pub intrinsics: Intrinsics,
+    /// `default`, an ICT FaceKit folder, or a mesh file.
+    pub meshes: String,
+    /// Identity numbers drawn from, `[start, end)`.
+    pub identities: [u32; 2],
+    /// Standard deviation of the ICT identity weights (1 = the model's own spread).
+    pub identity_scale: f32,
+    pub expressions: ExpressionSampling,
+    pub poses: PoseDistribution,
+    pub placement: Placement,
+    pub sensor: Sensor,
+    /// Also write the ideal float depth as EXR (mm, 0 = no surface).
+    pub exr: bool,
+    /// Draw back faces too (meshes with unreliable winding).
+    pub two_sided: bool,
+}
+
+impl GenConfig {
+    /// Whether a folder written with `self` can be resumed or extended with `other`: everything
+    /// but the frame count must match (frames are a function of the seed and their index only).
+    pub fn compatible(&self, other: &GenConfig) -> bool {
+        GenConfig {
+            count: other.count,
+            ..self.clone()
+        } == *other
+    }
+}

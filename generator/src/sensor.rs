@@ -1,0 +1,570 @@
+//! Sensor models: the ideal render in, a depth image as a sensor would deliver it out.
+//!
+//! Kinect v1 follows the staged pipeline of `../shared/reference/kinect.md` Part 2. Each stage is
+//! a function of its inputs, its parameters and its own random stream (seeded from the frame seed
+//! and the stage number), so one stage's randomness never shifts another's. Stages 3-8 work in raw
+//! disparity units (1/8 px), which gives the z^2 noise growth for free and makes every output value
+//! land exactly on the OpenNI depth table.
+
+use glam::Vec3;
+use headpose_core::{DepthImage, Intrinsics};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+use crate::mesh::Material;
+use crate::raster::{NO_TRIANGLE, RenderTarget, triangle_normal};
+use crate::sample::{Range, stage_seed};
+
+/// OpenNI shift-to-depth constants in closed form: `z = floor(C / (DOFF - k))` (kinect.md 1.2).
+pub const KINECT_C: f64 = 345_489.449_741_721_56;
+pub const KINECT_DOFF: f64 = 1_089.407_874_784_768;
+
+/// Depth (mm) of raw shift `k` on the OpenNI table, `None` outside the valid range.
+pub fn kinect_table_depth(k: i32) -> Option<u16> {
+    if !(1..2047).contains(&k) {
+        return None;
+    }
+    let z = (KINECT_C / (KINECT_DOFF - k as f64)).floor();
+    (z > 0.0 && z < 10_000.0).then_some(z as u16)
+}
+
+/// Real-valued raw shift of a depth (mm).
+pub fn kinect_raw(z_mm: f64) -> f64 {
+    KINECT_DOFF - KINECT_C / z_mm
+}
+
+/// Which sensor to imitate.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", tag = "model")]
+pub enum Sensor {
+    /// The ideal render rounded to whole millimetres: no holes, no noise (for debugging).
+    Clean,
+    /// Kinect v1 structured light (Biwi's sensor).
+    KinectV1(KinectV1),
+}
+
+impl Sensor {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Sensor::Clean => "clean",
+            Sensor::KinectV1(_) => "kinect-v1",
+        }
+    }
+}
+
+/// Kinect v1 parameters, each as a per-frame range (a single value when min == max). Defaults
+/// are kinect.md Part 2's; `randomised()` widens them to its domain-randomisation ranges.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct KinectV1 {
+    /// Projector-camera baseline (mm); projector at image-right, so shadows fall left of edges.
+    pub baseline_mm: Range,
+    /// Lateral jitter of the sampling position (px, standard deviation).
+    pub jitter_px: Range,
+    /// Disparity noise (raw units, standard deviation) and its spatial correlation (px).
+    pub noise_k: Range,
+    pub noise_corr_px: Range,
+    /// Correlation window (px, odd), the invalid share above which a window fails, and the
+    /// spread of raw disparity (raw units) above which the far side of an edge fails.
+    pub window_px: u32,
+    pub window_invalid_share: Range,
+    pub window_spread_k: Range,
+    /// Grazing-angle dropout: probability 0 below `angle_start_deg`, 1 at `angle_end_deg`.
+    pub angle_start_deg: Range,
+    pub angle_end_deg: Range,
+    /// Blob dropout seed probability per pixel, by material.
+    pub dropout_hair: Range,
+    pub dropout_eye: Range,
+    pub dropout_glasses: Range,
+    pub dropout_skin: Range,
+    /// Blob size (px): lognormal with this median and log-sd, clipped to `blob_max_px`.
+    pub blob_median_px: f64,
+    pub blob_log_sd: f64,
+    pub blob_max_px: u32,
+    /// Nearest valid depth (mm).
+    pub z_min_mm: Range,
+    /// Depth of the background wall seen (and then removed) around the person, mm.
+    pub wall_mm: Range,
+}
+
+impl Default for KinectV1 {
+    fn default() -> Self {
+        let v = |x: f64| Range::new(x, x);
+        KinectV1 {
+            baseline_mm: v(75.0),
+            jitter_px: v(0.5),
+            noise_k: v(0.5),
+            noise_corr_px: v(1.5),
+            window_px: 9,
+            window_invalid_share: v(1.0 - 1.0 / 1.2),
+            window_spread_k: v(8.0),
+            angle_start_deg: v(65.0),
+            angle_end_deg: v(85.0),
+            dropout_hair: v(0.01),
+            dropout_eye: v(0.05),
+            dropout_glasses: v(0.6),
+            dropout_skin: v(0.0005),
+            blob_median_px: 3.0,
+            blob_log_sd: 1.3,
+            blob_max_px: 160,
+            z_min_mm: v(500.0),
+            wall_mm: Range::new(1500.0, 3500.0),
+        }
+    }
+}
+
+impl KinectV1 {
+    /// Part 2's per-frame randomisation ranges (domain randomisation).
+    pub fn randomised() -> Self {
+        KinectV1 {
+            baseline_mm: Range::new(73.0, 77.0),
+            jitter_px: Range::new(0.3, 0.8),
+            noise_k: Range::new(0.3, 0.8),
+            noise_corr_px: Range::new(1.0, 2.5),
+            window_invalid_share: Range::new(0.1, 0.3),
+            window_spread_k: Range::new(4.0, 16.0),
+            angle_start_deg: Range::new(60.0, 72.0),
+            angle_end_deg: Range::new(80.0, 88.0),
+            dropout_hair: Range::new(0.0, 0.05),
+            dropout_eye: Range::new(0.0, 0.3),
+            dropout_glasses: Range::new(0.2, 1.0),
+            dropout_skin: Range::new(0.0, 0.002),
+            z_min_mm: Range::new(450.0, 550.0),
+            ..KinectV1::default()
+        }
+    }
+
+    fn draw(&self, seed: u64) -> KinectV1Drawn {
+        let mut rng = ChaCha8Rng::seed_from_u64(stage_seed(seed, 0));
+        KinectV1Drawn {
+            baseline_mm: self.baseline_mm.sample(&mut rng),
+            jitter_px: self.jitter_px.sample(&mut rng),
+            noise_k: self.noise_k.sample(&mut rng),
+            noise_corr_px: self.noise_corr_px.sample(&mut rng),
+            window_invalid_share: self.window_invalid_share.sample(&mut rng),
+            window_spread_k: self.window_spread_k.sample(&mut rng),
+            angle_start_deg: self.angle_start_deg.sample(&mut rng),
+            angle_end_deg: self.angle_end_deg.sample(&mut rng),
+            dropout: [
+                self.dropout_skin.sample(&mut rng),
+                self.dropout_eye.sample(&mut rng),
+                self.dropout_hair.sample(&mut rng),
+                self.dropout_glasses.sample(&mut rng),
+            ],
+            z_min_mm: self.z_min_mm.sample(&mut rng),
+            wall_mm: self.wall_mm.sample(&mut rng),
+        }
+    }
+}
+
+/// The values of one frame, recorded in its label.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct KinectV1Drawn {
+    pub baseline_mm: f64,
+    pub jitter_px: f64,
+    pub noise_k: f64,
+    pub noise_corr_px: f64,
+    pub window_invalid_share: f64,
+    pub window_spread_k: f64,
+    pub angle_start_deg: f64,
+    pub angle_end_deg: f64,
+    /// Seed probabilities for skin, eye, hair, glasses.
+    pub dropout: [f64; 4],
+    pub z_min_mm: f64,
+    pub wall_mm: f64,
+}
+
+/// What the sensor sees of the scene: the render plus the geometry needed for normals and materials.
+#[derive(Debug, Clone, Copy)]
+pub struct SceneView<'a> {
+    pub target: &'a RenderTarget,
+    pub verts_cam: &'a [Vec3],
+    pub triangles: &'a [[u32; 3]],
+    pub materials: &'a [Material],
+    pub k: &'a Intrinsics,
+}
+
+/// Run the sensor over a rendered view. Returns the image and the drawn parameters (JSON, for the
+/// label; null for `Clean`).
+pub fn sense(sensor: &Sensor, view: &SceneView, seed: u64) -> (DepthImage, serde_json::Value) {
+    match sensor {
+        Sensor::Clean => (clean(view.target), serde_json::Value::Null),
+        Sensor::KinectV1(p) => {
+            let drawn = p.draw(seed);
+            let img = kinect_v1(view, p, &drawn, seed);
+            (
+                img,
+                serde_json::to_value(drawn).expect("plain numbers serialise"),
+            )
+        }
+    }
+}
+
+/// The ideal depth rounded to millimetres.
+pub fn clean(target: &RenderTarget) -> DepthImage {
+    let mut img = DepthImage::new(target.width, target.height);
+    if let Some((x0, y0, x1, y1)) = target.bounds() {
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                let i = (y * target.width + x) as usize;
+                let z = target.depth_at(i);
+                img.data[i] = if z > 0.0 && z < 65_535.0 {
+                    z.round() as u16
+                } else {
+                    0
+                };
+            }
+        }
+    }
+    img
+}
+
+/// A rectangular working region of the image, with per-pixel buffers.
+struct Region {
+    x0: usize,
+    y0: usize,
+    w: usize,
+    h: usize,
+}
+
+impl Region {
+    fn len(&self) -> usize {
+        self.w * self.h
+    }
+}
+
+const INVALID: f32 = f32::NEG_INFINITY;
+const PERSON: u8 = 1;
+const WALL: u8 = 0;
+
+fn kinect_v1(view: &SceneView, p: &KinectV1, d: &KinectV1Drawn, seed: u64) -> DepthImage {
+    let t = view.target;
+    let (iw, ih) = (t.width as usize, t.height as usize);
+    let mut out = DepthImage::new(t.width, t.height);
+    let Some((bx0, by0, bx1, by1)) = t.bounds() else {
+        return out;
+    };
+    // Work on the person's bounds plus room for shadows and windows; the wall fills the rest of
+    // the region so windows at the silhouette see a far surface, as the real sensor did.
+    let fb = view.k.fx * d.baseline_mm;
+    let shadow_px = (fb * (1.0 / 450.0 - 1.0 / d.wall_mm)).ceil() as usize;
+    let margin = p.window_px as usize + 2;
+    let x0 = (bx0 as usize).saturating_sub(margin + shadow_px);
+    let y0 = (by0 as usize).saturating_sub(margin);
+    let x1 = (bx1 as usize + margin).min(iw - 1);
+    let y1 = (by1 as usize + margin).min(ih - 1);
+    let r = Region {
+        x0,
+        y0,
+        w: x1 - x0 + 1,
+        h: y1 - y0 + 1,
+    };
+    let n = r.len();
+
+    // Stage 0: depth, owner (person or wall) and incidence cosine per pixel.
+    let mut z = vec![0f32; n];
+    let mut owner = vec![WALL; n];
+    let mut cos_t = vec![1f32; n];
+    let mut mat = vec![Material::Other; n];
+    for y in 0..r.h {
+        for x in 0..r.w {
+            let gi = (y + r.y0) * iw + x + r.x0;
+            let li = y * r.w + x;
+            let tri = t.tri[gi];
+            if tri == NO_TRIANGLE {
+                z[li] = d.wall_mm as f32;
+                continue;
+            }
+            let zi = t.depth_at(gi);
+            z[li] = zi;
+            owner[li] = PERSON;
+            let tri_v = &view.triangles[tri as usize];
+            let nrm = triangle_normal(view.verts_cam, tri_v);
+            let ray = view
+                .k
+                .backproject((x + r.x0) as f64, (y + r.y0) as f64, 1.0)
+                .as_vec3()
+                .normalize();
+            cos_t[li] = (-nrm.dot(ray)).clamp(0.0, 1.0);
+            mat[li] = view.materials[tri as usize];
+        }
+    }
+
+    // Stage 1: projector shadow, row scan right to left (kinect.md 1.5).
+    let mut kraw = vec![INVALID; n];
+    for y in 0..r.h {
+        let mut m = f64::INFINITY;
+        for x in (0..r.w).rev() {
+            let li = y * r.w + x;
+            let xp = (x + r.x0) as f64 - fb / z[li] as f64;
+            if xp >= m {
+                continue; // shadowed: stays invalid
+            }
+            m = xp;
+            kraw[li] = kinect_raw(z[li] as f64) as f32;
+        }
+    }
+
+    // Stage 2: lateral jitter, nearest neighbour, or bilinear where all four taps agree within one
+    // raw step (never mixing depths across an edge).
+    let mut rng = ChaCha8Rng::seed_from_u64(stage_seed(seed, 2));
+    let mut jit = vec![INVALID; n];
+    let mut jowner = owner.clone();
+    let mut jcos = cos_t.clone();
+    let mut jmat = mat.clone();
+    let js = d.jitter_px as f32;
+    for y in 0..r.h {
+        for x in 0..r.w {
+            let dx: f32 = StandardNormal.sample(&mut rng);
+            let dy: f32 = StandardNormal.sample(&mut rng);
+            let sx = (x as f32 + dx * js).clamp(0.0, (r.w - 1) as f32);
+            let sy = (y as f32 + dy * js).clamp(0.0, (r.h - 1) as f32);
+            let (fx0, fy0) = (sx.floor() as usize, sy.floor() as usize);
+            let (fx1, fy1) = ((fx0 + 1).min(r.w - 1), (fy0 + 1).min(r.h - 1));
+            let taps = [
+                kraw[fy0 * r.w + fx0],
+                kraw[fy0 * r.w + fx1],
+                kraw[fy1 * r.w + fx0],
+                kraw[fy1 * r.w + fx1],
+            ];
+            let lo = taps.iter().copied().fold(f32::INFINITY, f32::min);
+            let hi = taps.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+            let li = y * r.w + x;
+            let ni = (sy.round() as usize) * r.w + sx.round() as usize;
+            jowner[li] = owner[ni];
+            jcos[li] = cos_t[ni];
+            jmat[li] = mat[ni];
+            jit[li] = if lo > INVALID && hi - lo <= 1.0 {
+                let (ax, ay) = (sx - fx0 as f32, sy - fy0 as f32);
+                let top = taps[0] + (taps[1] - taps[0]) * ax;
+                let bot = taps[2] + (taps[3] - taps[2]) * ax;
+                top + (bot - top) * ay
+            } else {
+                kraw[ni]
+            };
+        }
+    }
+    let (kraw, owner, cos_t, mat) = (jit, jowner, jcos, jmat);
+
+    // Stage 4: correlated disparity noise with the [NIL] angle term.
+    let noise = correlated_noise(&r, d.noise_corr_px as f32, stage_seed(seed, 4));
+    let mut k = kraw;
+    for li in 0..n {
+        if k[li] == INVALID {
+            continue;
+        }
+        let zm = z[li] as f64 / 1000.0;
+        let theta = (cos_t[li] as f64).acos().min(89f64.to_radians());
+        let base = 0.0012 + 0.0019 * (zm - 0.4).powi(2);
+        let angle =
+            0.0001 * theta * theta / (zm.sqrt() * (std::f64::consts::FRAC_PI_2 - theta).powi(2));
+        let g = ((base + angle) / base) as f32;
+        k[li] += d.noise_k as f32 * g * noise[li];
+    }
+
+    // Stage 5: window validity (edge erosion): too many invalid pixels in the window, or the far
+    // side of a depth step inside it.
+    let valid: Vec<bool> = k.iter().map(|&v| v > INVALID).collect();
+    let win = p.window_px.max(1) as usize | 1;
+    let invalid_share = box_share(&r, &valid, win);
+    let kmax = window_max(&r, &k, win);
+    let mut k5 = k.clone();
+    for li in 0..n {
+        if !valid[li] {
+            continue;
+        }
+        if invalid_share[li] > d.window_invalid_share as f32
+            || kmax[li] - k[li] > d.window_spread_k as f32
+        {
+            k5[li] = INVALID;
+        }
+    }
+    let mut k = k5;
+
+    // Stage 6: grazing-angle dropout, seeds dilated by one pixel.
+    let mut rng = ChaCha8Rng::seed_from_u64(stage_seed(seed, 6));
+    let (a0, a1) = (
+        d.angle_start_deg.to_radians() as f32,
+        d.angle_end_deg.to_radians() as f32,
+    );
+    let mut drop = vec![false; n];
+    for li in 0..n {
+        if owner[li] != PERSON || k[li] == INVALID {
+            continue;
+        }
+        let th = cos_t[li].acos();
+        let pr = ((th - a0) / (a1 - a0).max(1e-3)).clamp(0.0, 1.0);
+        if pr > 0.0 && rng.random::<f32>() < pr {
+            let (x, y) = (li % r.w, li / r.w);
+            for yy in y.saturating_sub(1)..=(y + 1).min(r.h - 1) {
+                for xx in x.saturating_sub(1)..=(x + 1).min(r.w - 1) {
+                    drop[yy * r.w + xx] = true;
+                }
+            }
+        }
+    }
+
+    // Stage 7: material blob dropout.
+    let mut rng = ChaCha8Rng::seed_from_u64(stage_seed(seed, 7));
+    let mut stack = Vec::new();
+    for li in 0..n {
+        if owner[li] != PERSON {
+            continue;
+        }
+        let pm = match mat[li] {
+            Material::Skin | Material::Cloth | Material::Other => d.dropout[0],
+            Material::Eye => d.dropout[1],
+            Material::Hair => d.dropout[2],
+            Material::Glasses => d.dropout[3],
+        };
+        if pm <= 0.0 || rng.random::<f64>() >= pm {
+            continue;
+        }
+        let g: f64 = StandardNormal.sample(&mut rng);
+        let size = (p.blob_median_px * (p.blob_log_sd * g).exp())
+            .round()
+            .clamp(1.0, p.blob_max_px as f64) as usize;
+        // Grow a random connected blob from the seed.
+        stack.clear();
+        stack.push(li);
+        let mut grown = 0;
+        while grown < size && !stack.is_empty() {
+            let pick = rng.random_range(0..stack.len());
+            let c = stack.swap_remove(pick);
+            if drop[c] && c != li {
+                continue;
+            }
+            drop[c] = true;
+            grown += 1;
+            let (x, y) = (c % r.w, c / r.w);
+            if x > 0 {
+                stack.push(c - 1)
+            }
+            if x + 1 < r.w {
+                stack.push(c + 1)
+            }
+            if y > 0 {
+                stack.push(c - r.w)
+            }
+            if y + 1 < r.h {
+                stack.push(c + r.w)
+            }
+        }
+    }
+    for li in 0..n {
+        if drop[li] {
+            k[li] = INVALID;
+        }
+    }
+
+    // Stages 8-10: quantise on the table, range limit, background removal.
+    for y in 0..r.h {
+        for x in 0..r.w {
+            let li = y * r.w + x;
+            if owner[li] != PERSON || k[li] == INVALID || (z[li] as f64) < d.z_min_mm {
+                continue;
+            }
+            if let Some(zq) = kinect_table_depth(k[li].round() as i32) {
+                out.data[(y + r.y0) * iw + x + r.x0] = zq;
+            }
+        }
+    }
+    out
+}
+
+/// i.i.d. N(0, 1) blurred by a Gaussian of `sigma` px and rescaled back to unit variance.
+fn correlated_noise(r: &Region, sigma: f32, seed: u64) -> Vec<f32> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut a: Vec<f32> = (0..r.len())
+        .map(|_| StandardNormal.sample(&mut rng))
+        .collect();
+    if sigma <= 0.05 {
+        return a;
+    }
+    let rad = (3.0 * sigma).ceil() as isize;
+    let mut kern: Vec<f32> = (-rad..=rad)
+        .map(|i| (-(i * i) as f32 / (2.0 * sigma * sigma)).exp())
+        .collect();
+    let s: f32 = kern.iter().sum();
+    kern.iter_mut().for_each(|v| *v /= s);
+    // Two passes of a unit-sum kernel shrink the variance by (sum k^2)^2.
+    let gain = 1.0 / kern.iter().map(|v| v * v).sum::<f32>();
+    let mut b = vec![0f32; r.len()];
+    let (w, h) = (r.w as isize, r.h as isize);
+    for y in 0..h {
+        for x in 0..w {
+            let mut acc = 0.0;
+            for (j, kv) in kern.iter().enumerate() {
+                let xx = (x + j as isize - rad).clamp(0, w - 1);
+                acc += kv * a[(y * w + xx) as usize];
+            }
+            b[(y * w + x) as usize] = acc;
+        }
+    }
+    for y in 0..h {
+        for x in 0..w {
+            let mut acc = 0.0;
+            for (j, kv) in kern.iter().enumerate() {
+                let yy = (y + j as isize - rad).clamp(0, h - 1);
+                acc += kv * b[(yy * w + x) as usize];
+            }
+            a[(y * w + x) as usize] = acc * gain;
+        }
+    }
+    a
+}
+
+/// Share of invalid pixels in the `win` x `win` window around each pixel (outside = invalid).
+fn box_share(r: &Region, valid: &[bool], win: usize) -> Vec<f32> {
+    let (w, h) = (r.w, r.h);
+    let mut sat = vec![0u32; (w + 1) * (h + 1)];
+    for y in 0..h {
+        let mut row = 0u32;
+        for x in 0..w {
+            row += (!valid[y * w + x]) as u32;
+            sat[(y + 1) * (w + 1) + x + 1] = sat[y * (w + 1) + x + 1] + row;
+        }
+    }
+    let half = win / 2;
+    let area = (win * win) as f32;
+    let mut out = vec![0f32; w * h];
+    for y in 0..h {
+        let (ya, yb) = (y.saturating_sub(half), (y + half + 1).min(h));
+        for x in 0..w {
+            let (xa, xb) = (x.saturating_sub(half), (x + half + 1).min(w));
+            let inside = sat[yb * (w + 1) + xb] + sat[ya * (w + 1) + xa]
+                - sat[ya * (w + 1) + xb]
+                - sat[yb * (w + 1) + xa];
+            let counted = ((yb - ya) * (xb - xa)) as f32;
+            out[y * w + x] = (inside as f32 + (area - counted)) / area;
+        }
+    }
+    out
+}
+
+/// Maximum over the `win` x `win` window (separable), ignoring invalid pixels.
+fn window_max(r: &Region, v: &[f32], win: usize) -> Vec<f32> {
+    let (w, h) = (r.w, r.h);
+    let half = win / 2;
+    let mut tmp = vec![INVALID; w * h];
+    for y in 0..h {
+        let row = &v[y * w..(y + 1) * w];
+        for x in 0..w {
+            let (a, b) = (x.saturating_sub(half), (x + half + 1).min(w));
+            tmp[y * w + x] = row[a..b].iter().copied().fold(INVALID, f32::max);
+        }
+    }
+    let mut out = vec![INVALID; w * h];
+    for y in 0..h {
+        let (a, b) = (y.saturating_sub(half), (y + half + 1).min(h));
+        for x in 0..w {
+            let mut m = INVALID;
+            for yy in a..b {
+                m = m.max(tmp[yy * w + x]);
+            }
+            out[y * w + x] = m;
+        }
+    }
+    out
+}
