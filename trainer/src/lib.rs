@@ -1,1 +1,28 @@
-//! Trainer: see the crate description. (Filled in by the trainer issue.)
+//! The Siamese head-pose CNN of Venturelli, Borghi, Vezzani and Cucchiara (VISAPP 2017) on depth
+//! images, in burn 0.22.1 (pure-Rust `flex` CPU backend by default).
+//!
+//! - [`preprocess`]: the one crop function shared by every dataset (R = 300 mm box, depth window,
+//!   64x64, normalisation; holes become "far");
+//! - [`model`]: the network and its `#[derive(Config)]` configuration;
+//! - [`data`]: dataset folders to cached crops, the split by identity, augmentation, the
+//!   Siamese pair sampler;
+//! - [`train`]: the training loop, checkpoints, resume, log and curves;
+//! - [`eval`]: metrics (MAE +- std, geodesic error, shares under 5/10/15 degrees), plots, Table 1;
+//! - [`synth`]: a tiny analytic dataset writer for tests;
+//! - [`backend`]: `flex`, or `wgpu` / `tch` behind Cargo features.
+//!
+//! Output scale: the network predicts (pitch, yaw, roll) / 90 degrees, project Euler
+//! convention (`headpose_core::Convention::PROJECT`).
+
+pub mod backend;
+pub mod data;
+pub mod eval;
+pub mod model;
+pub mod plot;
+pub mod preprocess;
+pub mod synth;
+pub mod train;
+
+pub use backend::BackendKind;
+pub use model::{HeadPoseNet, HeadPoseNetConfig};
+pub use train::TrainConfig;

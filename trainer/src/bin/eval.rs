@@ -1,0 +1,112 @@
+//! `eval`: the paper's metrics of a trained run on dataset folders.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use clap::Parser;
+use headpose_train::BackendKind;
+use headpose_train::eval::{evaluate, load_trained, plot_errors, table};
+
+/// Evaluate a trained run: MAE ± std per angle (pitch, roll, yaw), geodesic error, share of
+/// frames under 5/10/15 degrees, per-frame error plot, error-versus-angle histograms, a JSON
+/// report, and Table 1 of the paper with our row.
+#[derive(Parser, Debug)]
+#[command(version, about, long_about)]
+struct Args {
+    /// Run folder written by `train` (uses its best.bpk), or a .bpk file beside a model.json.
+    #[arg(long, value_name = "RUN")]
+    model: PathBuf,
+    /// Dataset folder to evaluate on (repeat for several; every frame is used).
+    #[arg(long = "data", value_name = "DIR", required = true)]
+    data: Vec<PathBuf>,
+    /// Folder for report.json and the plots (default: RUN/eval-<name of the first --data>).
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Use at most N frames of each folder (evenly spaced).
+    #[arg(long, value_name = "N")]
+    max_frames: Option<usize>,
+    #[arg(long, value_enum, default_value_t = BackendKind::Flex)]
+    backend: BackendKind,
+    #[arg(long)]
+    quiet: bool,
+}
+
+fn run(a: Args) -> Result<()> {
+    let trained = load_trained(&a.model, a.backend)?;
+    let run_dir = if a.model.is_file() {
+        a.model
+            .parent()
+            .map(|p| p.to_path_buf())
+            .unwrap_or_default()
+    } else {
+        a.model.clone()
+    };
+    let name = a.data[0]
+        .file_name()
+        .map(|n| n.to_string_lossy().to_string())
+        .unwrap_or_else(|| "data".into());
+    let out = a
+        .out
+        .unwrap_or_else(|| run_dir.join(format!("eval-{name}")));
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let store =
+        headpose_train::data::load(&a.data, Some(&run_dir.join("data")), a.max_frames, !a.quiet)?;
+    let (mut report, pred) = evaluate(&trained, &store, !a.quiet)?;
+    report.model = a.model.clone();
+    let truth: Vec<[f64; 3]> = store
+        .meta
+        .iter()
+        .map(|m| m.angles.map(|v| v as f64))
+        .collect();
+    plot_errors(&out, &pred, &truth)?;
+    let path = out.join("report.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&report)?)
+        .with_context(|| format!("writing {}", path.display()))?;
+    let mut per_frame = String::from("id,identity,true_pitch,true_yaw,true_roll,pitch,yaw,roll\n");
+    for (m, p) in store.meta.iter().zip(&pred) {
+        per_frame.push_str(&format!(
+            "{},{},{},{},{},{:.3},{:.3},{:.3}\n",
+            m.id, m.identity, m.angles[0], m.angles[1], m.angles[2], p[0], p[1], p[2]
+        ));
+    }
+    std::fs::write(out.join("predictions.csv"), per_frame)?;
+    let m = &report.metrics;
+    println!(
+        "{} frames, {:.0} frames/s\n\nMAE ± std, degrees (Table 1 layout):\n{}",
+        m.frames,
+        report.frames_per_sec,
+        table(&[
+            ("this model".to_string(), m),
+            (
+                "mean pose (constant baseline)".to_string(),
+                &report.mean_pose_baseline
+            )
+        ])
+    );
+    println!(
+        "geodesic error {:.2} ± {:.2} degrees (median {:.2}); under 5/10/15 degrees: {:.1} / {:.1} / {:.1} %",
+        m.geodesic.mean,
+        m.geodesic.std,
+        m.geodesic_median,
+        100.0 * m.share_under_5,
+        100.0 * m.share_under_10,
+        100.0 * m.share_under_15
+    );
+    println!(
+        "report {}, plots errors_per_frame.png and errors_vs_angle.png, predictions.csv in {}",
+        path.display(),
+        out.display()
+    );
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    match run(Args::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("eval: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

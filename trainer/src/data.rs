@@ -1,0 +1,528 @@
+//! Loading dataset folders into memory as cached wide crops, the split by identity, the
+//! augmentation and the Siamese pair sampler.
+
+use std::io::{BufReader, BufWriter, Read, Write};
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use burn::config::Config;
+use headpose_core::{Dataset, FrameLabel};
+use indicatif::{ProgressBar, ProgressStyle};
+use rand::Rng;
+use rand::seq::SliceRandom;
+use rand_distr::{Distribution, Normal};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::preprocess::{
+    self, Crop, CropSpec, INPUT_SIZE, R_MM, WIDE_FACTOR, WIDE_SIZE, decode, encode,
+};
+
+/// Bump when the cache layout or the preprocessing changes.
+const CACHE_VERSION: u32 = 1;
+const CACHE_MAGIC: &[u8; 8] = b"HPCROP01";
+const WIDE_PIXELS: usize = WIDE_SIZE * WIDE_SIZE;
+
+/// What the trainer keeps of a frame besides its crop.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct FrameMeta {
+    /// Index of the dataset folder in the list given.
+    pub dataset: u16,
+    pub id: u64,
+    pub identity: u32,
+    /// Pitch, yaw, roll in degrees, project convention.
+    pub angles: [f32; 3],
+    /// Head centre depth minus the median measured depth around its pixel (mm; NaN if none):
+    /// what `predict --center-px` adds to the depth it reads.
+    pub center_offset_mm: f32,
+}
+
+/// Frames of one or more datasets, as wide crops (encoded with [`preprocess::encode`]).
+#[derive(Debug, Clone, Default)]
+pub struct CropStore {
+    pub roots: Vec<PathBuf>,
+    pub meta: Vec<FrameMeta>,
+    pub wide: Vec<u16>,
+}
+
+impl CropStore {
+    pub fn len(&self) -> usize {
+        self.meta.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.meta.is_empty()
+    }
+
+    /// The wide crop of frame `i`.
+    pub fn crop(&self, i: usize) -> Crop {
+        Crop {
+            size: WIDE_SIZE,
+            data: self.wide[i * WIDE_PIXELS..(i + 1) * WIDE_PIXELS]
+                .iter()
+                .map(|&c| decode(c))
+                .collect(),
+        }
+    }
+
+    /// The un-augmented network input of frame `i`.
+    pub fn input(&self, i: usize) -> Vec<f32> {
+        preprocess::normalise(&preprocess::center_window(&self.crop(i)))
+    }
+
+    /// Median of the centre offsets (see [`FrameMeta::center_offset_mm`]), 0 if unknown.
+    pub fn median_center_offset(&self) -> f32 {
+        let mut v: Vec<f32> = self
+            .meta
+            .iter()
+            .map(|m| m.center_offset_mm)
+            .filter(|v| v.is_finite())
+            .collect();
+        if v.is_empty() {
+            return 0.0;
+        }
+        let mid = v.len() / 2;
+        v.select_nth_unstable_by(mid, f32::total_cmp);
+        v[mid]
+    }
+}
+
+/// FNV-1a, 64 bits: a hash that stays the same across Rust versions (cache keys on disk).
+fn fnv1a(h: &mut u64, bytes: &[u8]) {
+    for &b in bytes {
+        *h ^= b as u64;
+        *h = h.wrapping_mul(0x100000001b3);
+    }
+}
+
+/// Frames kept from `labels` when at most `max` are wanted: evenly spaced, so every identity
+/// of a dataset written identity by identity is still represented.
+pub fn subsample(labels: &[FrameLabel], max: Option<usize>) -> Vec<FrameLabel> {
+    match max {
+        Some(m) if m < labels.len() => (0..m)
+            .map(|i| labels[i * labels.len() / m].clone())
+            .collect(),
+        _ => labels.to_vec(),
+    }
+}
+
+fn cache_key(labels: &[FrameLabel]) -> Result<u64> {
+    let mut h = 0xcbf29ce484222325u64;
+    fnv1a(&mut h, &CACHE_VERSION.to_le_bytes());
+    fnv1a(&mut h, &(WIDE_SIZE as u32).to_le_bytes());
+    fnv1a(&mut h, &R_MM.to_le_bytes());
+    for l in labels {
+        fnv1a(&mut h, serde_json::to_string(l)?.as_bytes());
+    }
+    Ok(h)
+}
+
+fn progress(len: u64, msg: &str, show: bool) -> ProgressBar {
+    if !show {
+        return ProgressBar::hidden();
+    }
+    let pb = ProgressBar::new(len);
+    pb.set_style(
+        ProgressStyle::with_template(
+            "{msg:>12} [{elapsed_precise}] {wide_bar} {pos}/{len} ({per_sec}, eta {eta})",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    pb.set_message(msg.to_string());
+    pb
+}
+
+/// Crop one labelled frame (wide crop) and measure its centre offset.
+pub fn crop_frame(ds: &Dataset, label: &FrameLabel) -> Result<(Vec<u16>, f32)> {
+    let depth = ds.load_depth(label)?;
+    let spec = CropSpec {
+        center_px: label.center_px,
+        z_mm: label.center_mm[2],
+    };
+    let wide = preprocess::crop(&depth, &label.intrinsics, &spec, WIDE_FACTOR, WIDE_SIZE)
+        .with_context(|| format!("frame {} of {}", label.id, ds.root.display()))?;
+    let offset = preprocess::median_depth_around(&depth, label.center_px[0], label.center_px[1], 3)
+        .map(|m| (label.center_mm[2] - m) as f32)
+        .unwrap_or(f32::NAN);
+    Ok((wide.data.iter().map(|&v| encode(v)).collect(), offset))
+}
+
+/// Load dataset folders, through a cache in `cache_dir` (one file per folder and selection,
+/// keyed by a hash of its labels and the preprocessing); decoding runs on all cores.
+pub fn load(
+    dirs: &[PathBuf],
+    cache_dir: Option<&Path>,
+    max_frames: Option<usize>,
+    show_progress: bool,
+) -> Result<CropStore> {
+    if dirs.is_empty() {
+        bail!("no dataset folder given (--data DIR)");
+    }
+    let mut store = CropStore::default();
+    for (di, dir) in dirs.iter().enumerate() {
+        if !dir.is_dir() {
+            bail!("dataset folder {} does not exist", dir.display());
+        }
+        let ds =
+            Dataset::open(dir).with_context(|| format!("opening dataset {}", dir.display()))?;
+        if ds.is_empty() {
+            bail!("dataset {} has no labelled frames", dir.display());
+        }
+        let labels = subsample(&ds.labels, max_frames);
+        let key = cache_key(&labels)?;
+        let cache_file = cache_dir.map(|c| c.join(format!("crops-{key:016x}.bin")));
+        let (meta, wide) = match cache_file.as_deref().map(read_cache) {
+            Some(Ok(Some((mut meta, wide)))) if meta.len() == labels.len() => {
+                for m in &mut meta {
+                    m.dataset = di as u16;
+                }
+                (meta, wide)
+            }
+            _ => {
+                let pb = progress(labels.len() as u64, "cropping", show_progress);
+                let results: Vec<Result<(Vec<u16>, f32)>> = labels
+                    .par_iter()
+                    .map(|l| {
+                        let r = crop_frame(&ds, l);
+                        pb.inc(1);
+                        r
+                    })
+                    .collect();
+                pb.finish_and_clear();
+                let mut meta = Vec::with_capacity(labels.len());
+                let mut wide = Vec::with_capacity(labels.len() * WIDE_PIXELS);
+                for (l, r) in labels.iter().zip(results) {
+                    let (w, offset) = r?;
+                    wide.extend_from_slice(&w);
+                    meta.push(FrameMeta {
+                        dataset: di as u16,
+                        id: l.id,
+                        identity: l.identity,
+                        angles: [l.pitch as f32, l.yaw as f32, l.roll as f32],
+                        center_offset_mm: offset,
+                    });
+                }
+                if let Some(f) = &cache_file {
+                    write_cache(f, &meta, &wide)
+                        .with_context(|| format!("writing crop cache {}", f.display()))?;
+                }
+                (meta, wide)
+            }
+        };
+        store.roots.push(dir.clone());
+        store.meta.extend(meta);
+        store.wide.extend(wide);
+    }
+    Ok(store)
+}
+
+fn write_cache(path: &Path, meta: &[FrameMeta], wide: &[u16]) -> Result<()> {
+    if let Some(p) = path.parent() {
+        std::fs::create_dir_all(p)?;
+    }
+    let tmp = path.with_extension("tmp");
+    {
+        let mut w = BufWriter::new(std::fs::File::create(&tmp)?);
+        w.write_all(CACHE_MAGIC)?;
+        w.write_all(&(meta.len() as u64).to_le_bytes())?;
+        w.write_all(&(WIDE_SIZE as u32).to_le_bytes())?;
+        for m in meta {
+            w.write_all(&m.id.to_le_bytes())?;
+            w.write_all(&m.identity.to_le_bytes())?;
+            for a in m.angles {
+                w.write_all(&a.to_le_bytes())?;
+            }
+            w.write_all(&m.center_offset_mm.to_le_bytes())?;
+        }
+        let mut bytes = Vec::with_capacity(wide.len() * 2);
+        for v in wide {
+            bytes.extend_from_slice(&v.to_le_bytes());
+        }
+        w.write_all(&bytes)?;
+        w.flush()?;
+    }
+    std::fs::rename(&tmp, path)?;
+    Ok(())
+}
+
+/// `Ok(None)` when there is no cache file or it is not ours / truncated (it is then rebuilt).
+type CacheContents = (Vec<FrameMeta>, Vec<u16>);
+
+fn read_cache(path: &Path) -> Result<Option<CacheContents>> {
+    let Ok(f) = std::fs::File::open(path) else {
+        return Ok(None);
+    };
+    let mut r = BufReader::new(f);
+    let mut all = Vec::new();
+    r.read_to_end(&mut all)?;
+    if all.len() < 20 || &all[..8] != CACHE_MAGIC {
+        return Ok(None);
+    }
+    let u64_at = |o: usize| u64::from_le_bytes(all[o..o + 8].try_into().unwrap());
+    let u32_at = |o: usize| u32::from_le_bytes(all[o..o + 4].try_into().unwrap());
+    let f32_at = |o: usize| f32::from_le_bytes(all[o..o + 4].try_into().unwrap());
+    let n = u64_at(8) as usize;
+    if u32_at(16) as usize != WIDE_SIZE {
+        return Ok(None);
+    }
+    let rec = 8 + 4 + 12 + 4;
+    let need = 20 + n * rec + n * WIDE_PIXELS * 2;
+    if all.len() != need {
+        return Ok(None);
+    }
+    let mut meta = Vec::with_capacity(n);
+    for i in 0..n {
+        let o = 20 + i * rec;
+        meta.push(FrameMeta {
+            dataset: 0,
+            id: u64_at(o),
+            identity: u32_at(o + 8),
+            angles: [f32_at(o + 12), f32_at(o + 16), f32_at(o + 20)],
+            center_offset_mm: f32_at(o + 24),
+        });
+    }
+    let wide = all[20 + n * rec..]
+        .chunks_exact(2)
+        .map(|c| u16::from_le_bytes([c[0], c[1]]))
+        .collect();
+    Ok(Some((meta, wide)))
+}
+
+/// Split frame indices into (train, validation) by identity: a shuffled `val_fraction` of the
+/// identities (at least one) is held out. Never splits an identity's frames.
+pub fn split_by_identity(
+    meta: &[FrameMeta],
+    val_fraction: f64,
+    rng: &mut impl Rng,
+) -> Result<(Vec<usize>, Vec<usize>, Vec<u32>)> {
+    let mut ids: Vec<u32> = meta.iter().map(|m| m.identity).collect();
+    ids.sort_unstable();
+    ids.dedup();
+    if ids.len() < 2 {
+        bail!(
+            "the validation split is by identity and needs at least 2 identities; the data has {}",
+            ids.len()
+        );
+    }
+    ids.shuffle(rng);
+    let n_val = ((ids.len() as f64 * val_fraction).round() as usize).clamp(1, ids.len() - 1);
+    let mut val_ids: Vec<u32> = ids[..n_val].to_vec();
+    val_ids.sort_unstable();
+    let (mut train, mut val) = (Vec::new(), Vec::new());
+    for (i, m) in meta.iter().enumerate() {
+        if val_ids.binary_search(&m.identity).is_ok() {
+            val.push(i);
+        } else {
+            train.push(i);
+        }
+    }
+    Ok((train, val, val_ids))
+}
+
+/// Augmentation (training only).
+#[derive(Config, Debug, PartialEq)]
+pub struct AugmentConfig {
+    /// Probability of the paper's patch augmentation: a sub-window anchored at a corner, a side
+    /// or the centre of the crop, resized back to 64x64.
+    #[config(default = 0.5)]
+    pub patch_prob: f64,
+    /// Smallest patch side, as a fraction of the crop side.
+    #[config(default = 0.75)]
+    pub patch_min: f64,
+    /// Crop-centre jitter, mm on the head plane (uniform in +-this, x and y).
+    #[config(default = 15.0)]
+    pub center_jitter_mm: f64,
+    /// Crop-size jitter (uniform in +-this fraction; the real Z is imprecise too).
+    #[config(default = 0.05)]
+    pub scale_jitter: f64,
+    /// Gaussian depth noise: sigma drawn uniformly in [0, this] mm per crop.
+    #[config(default = 4.0)]
+    pub noise_mm: f64,
+}
+
+impl AugmentConfig {
+    pub fn none() -> Self {
+        AugmentConfig::new()
+            .with_patch_prob(0.0)
+            .with_center_jitter_mm(0.0)
+            .with_scale_jitter(0.0)
+            .with_noise_mm(0.0)
+    }
+}
+
+/// An augmented network input from a wide crop.
+pub fn augment(wide: &Crop, cfg: &AugmentConfig, rng: &mut impl Rng) -> Vec<f32> {
+    // The crop box (w = f R / Z) spans R = 300 mm of the head plane across 64 pixels.
+    let mm_per_px = (R_MM / INPUT_SIZE as f64) as f32;
+    let half = wide.size as f32 / 2.0;
+    let mut side = INPUT_SIZE as f32;
+    if cfg.scale_jitter > 0.0 {
+        side *= 1.0 + rng.random_range(-cfg.scale_jitter..=cfg.scale_jitter) as f32;
+    }
+    let mut c = [half, half];
+    if cfg.center_jitter_mm > 0.0 {
+        let j = cfg.center_jitter_mm as f32 / mm_per_px;
+        for v in &mut c {
+            *v += rng.random_range(-j..=j);
+        }
+    }
+    // Keep the window inside the wide crop.
+    let lim = (half - side / 2.0).max(0.0);
+    for v in &mut c {
+        *v = v.clamp(half - lim, half + lim);
+    }
+    if cfg.patch_prob > 0.0 && rng.random_bool(cfg.patch_prob.clamp(0.0, 1.0)) {
+        let f = rng.random_range(cfg.patch_min.min(1.0)..=1.0) as f32;
+        let anchor = rng.random_range(0..9);
+        let (ax, ay) = ((anchor % 3) as f32 - 1.0, (anchor / 3) as f32 - 1.0);
+        let shift = side * (1.0 - f) / 2.0;
+        c = [c[0] + ax * shift, c[1] + ay * shift];
+        side *= f;
+    }
+    let mut win = preprocess::window(wide, c, side, INPUT_SIZE);
+    if cfg.noise_mm > 0.0 {
+        let sigma = rng.random_range(0.0..=cfg.noise_mm) as f32;
+        if sigma > 0.0 {
+            let n = Normal::new(0.0f32, sigma).expect("positive sigma");
+            for v in &mut win.data {
+                if !v.is_nan() {
+                    *v += n.sample(rng);
+                }
+            }
+        }
+    }
+    preprocess::normalise(&win)
+}
+
+/// Whether two frames may form a Siamese pair: all three angles differ by at least `min_deg`.
+pub fn pair_ok(a: &[f32; 3], b: &[f32; 3], min_deg: f32) -> bool {
+    (0..3).all(|k| (a[k] - b[k]).abs() >= min_deg)
+}
+
+/// Draws Siamese pairs anew each epoch. Remembers the frames that have no partner at all.
+#[derive(Debug, Clone)]
+pub struct PairSampler {
+    angles: Vec<[f32; 3]>,
+    min_deg: f32,
+    lonely: Vec<bool>,
+}
+
+impl PairSampler {
+    pub fn new(angles: Vec<[f32; 3]>, min_deg: f32) -> Self {
+        let n = angles.len();
+        PairSampler {
+            angles,
+            min_deg,
+            lonely: vec![false; n],
+        }
+    }
+
+    /// One epoch: every frame (in random order) with a uniformly random valid partner; frames
+    /// without any partner are left out. Indices are into the `angles` given to `new`.
+    pub fn epoch(&mut self, rng: &mut impl Rng) -> Vec<(usize, usize)> {
+        let n = self.angles.len();
+        let mut order: Vec<usize> = (0..n).collect();
+        order.shuffle(rng);
+        let mut pairs = Vec::with_capacity(n);
+        for &i in &order {
+            if self.lonely[i] {
+                continue;
+            }
+            let a = self.angles[i];
+            let mut found = None;
+            for _ in 0..64 {
+                let j = rng.random_range(0..n);
+                if pair_ok(&a, &self.angles[j], self.min_deg) {
+                    found = Some(j);
+                    break;
+                }
+            }
+            if found.is_none() {
+                // Rare partners: collect them all and draw one uniformly.
+                let all: Vec<usize> = (0..n)
+                    .filter(|&j| pair_ok(&a, &self.angles[j], self.min_deg))
+                    .collect();
+                if all.is_empty() {
+                    self.lonely[i] = true;
+                } else {
+                    found = Some(all[rng.random_range(0..all.len())]);
+                }
+            }
+            if let Some(j) = found {
+                pairs.push((i, j));
+            }
+        }
+        pairs
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+        #[test]
+        fn pairs_differ_by_the_threshold_in_every_angle(
+            angles in proptest::collection::vec(proptest::array::uniform3(-90.0f32..90.0), 1..60),
+            min in 0.0f32..60.0,
+            seed in any::<u64>(),
+        ) {
+            let mut s = PairSampler::new(angles.clone(), min);
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            for _ in 0..2 {
+                let pairs = s.epoch(&mut rng);
+                for &(i, j) in &pairs {
+                    for k in 0..3 {
+                        prop_assert!((angles[i][k] - angles[j][k]).abs() >= min);
+                    }
+                }
+                // Every frame that has some partner is paired once per epoch, as the anchor.
+                let mut anchors: Vec<usize> = pairs.iter().map(|p| p.0).collect();
+                anchors.sort_unstable();
+                let want: Vec<usize> = (0..angles.len())
+                    .filter(|&i| (0..angles.len()).any(|j| pair_ok(&angles[i], &angles[j], min)))
+                    .collect();
+                prop_assert_eq!(anchors, want);
+            }
+        }
+    }
+
+    #[test]
+    fn pair_rule_needs_all_three_angles() {
+        assert!(pair_ok(&[0.0, 0.0, 0.0], &[30.0, -30.0, 31.0], 30.0));
+        assert!(!pair_ok(&[0.0, 0.0, 0.0], &[30.0, -30.0, 29.9], 30.0));
+        assert!(!pair_ok(&[0.0, 0.0, 0.0], &[90.0, 0.0, 90.0], 30.0));
+    }
+
+    #[test]
+    fn split_never_shares_an_identity() {
+        let meta: Vec<FrameMeta> = (0..100)
+            .map(|i| FrameMeta {
+                dataset: 0,
+                id: i,
+                identity: (i % 7) as u32,
+                angles: [0.0; 3],
+                center_offset_mm: 0.0,
+            })
+            .collect();
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let (train, val, val_ids) = split_by_identity(&meta, 0.2, &mut rng).unwrap();
+        assert_eq!(train.len() + val.len(), 100);
+        assert!(!val.is_empty() && !train.is_empty());
+        for &t in &train {
+            assert!(!val_ids.contains(&meta[t].identity));
+        }
+        for &v in &val {
+            assert!(val_ids.contains(&meta[v].identity));
+        }
+        let one: Vec<FrameMeta> = meta
+            .iter()
+            .map(|m| FrameMeta { identity: 1, ..*m })
+            .collect();
+        assert!(split_by_identity(&one, 0.2, &mut rng).is_err());
+    }
+}

@@ -1,0 +1,373 @@
+//! Loading a trained run, the paper's metrics, the report, the plots and Table 1.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use burn::config::Config;
+use burn::module::Module;
+use burn::tensor::Device;
+use headpose_core::pose::geodesic_deg;
+use headpose_core::{Convention, EulerDeg};
+use serde::{Deserialize, Serialize};
+
+use crate::backend::BackendKind;
+use crate::data::CropStore;
+use crate::model::{HeadPoseNet, HeadPoseNetConfig};
+use crate::plot::{Panel, Series, save_panels};
+use crate::train::{self, BEST, MODEL_CONFIG, RUN_INFO, RunInfo};
+
+/// A trained network ready for inference.
+pub struct Trained {
+    pub net: HeadPoseNet,
+    pub config: HeadPoseNetConfig,
+    pub info: Option<RunInfo>,
+    pub device: Device,
+}
+
+/// Load `RUN/best.bpk` with `RUN/model.json` (or a `.bpk` file with `model.json` beside it).
+pub fn load_trained(run: &Path, backend: BackendKind) -> Result<Trained> {
+    let (dir, weights) = if run.is_file() {
+        (
+            run.parent().map(Path::to_path_buf).unwrap_or_default(),
+            run.to_path_buf(),
+        )
+    } else if run.is_dir() {
+        (run.to_path_buf(), run.join(BEST))
+    } else {
+        bail!(
+            "model {} does not exist (give a run folder written by `train`)",
+            run.display()
+        );
+    };
+    let cfg_path = dir.join(MODEL_CONFIG);
+    if !cfg_path.is_file() {
+        bail!(
+            "{} has no {MODEL_CONFIG}: is it a run folder written by `train`?",
+            dir.display()
+        );
+    }
+    if !weights.is_file() {
+        bail!(
+            "{} not found: the run has not finished an epoch yet",
+            weights.display()
+        );
+    }
+    let config = HeadPoseNetConfig::load(&cfg_path)
+        .map_err(|e| anyhow::anyhow!("{e}"))
+        .with_context(|| format!("reading {}", cfg_path.display()))?;
+    if config.sizes()[7] != 1 {
+        bail!(
+            "{}: input size {} is not supported",
+            cfg_path.display(),
+            config.input_size
+        );
+    }
+    let device = backend.device()?;
+    let net = config
+        .init(&device)
+        .try_load_file(&weights)
+        .map_err(|e| anyhow::anyhow!("{e}"))
+        .with_context(|| format!("loading weights {}", weights.display()))?;
+    let info = std::fs::read(dir.join(RUN_INFO))
+        .ok()
+        .and_then(|b| serde_json::from_slice(&b).ok());
+    Ok(Trained {
+        net,
+        config,
+        info,
+        device,
+    })
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct MeanStd {
+    pub mean: f64,
+    pub std: f64,
+}
+
+fn mean_std(v: &[f64]) -> MeanStd {
+    let n = v.len().max(1) as f64;
+    let mean = v.iter().sum::<f64>() / n;
+    let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n;
+    MeanStd {
+        mean,
+        std: var.sqrt(),
+    }
+}
+
+/// The paper's metrics over a set of frames.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Metrics {
+    pub frames: usize,
+    /// Absolute error per angle, degrees, mean +- std.
+    pub pitch: MeanStd,
+    pub roll: MeanStd,
+    pub yaw: MeanStd,
+    /// Geodesic angle between predicted and true rotation, degrees.
+    pub geodesic: MeanStd,
+    pub geodesic_median: f64,
+    /// Share of frames whose geodesic error is under 5, 10, 15 degrees.
+    pub share_under_5: f64,
+    pub share_under_10: f64,
+    pub share_under_15: f64,
+    /// Share of frames whose largest per-angle error is under 5, 10, 15 degrees.
+    pub share_all_angles_under_5: f64,
+    pub share_all_angles_under_10: f64,
+    pub share_all_angles_under_15: f64,
+}
+
+/// Per-frame absolute errors (pitch, yaw, roll) and geodesic errors.
+pub fn frame_errors(pred: &[[f64; 3]], truth: &[[f64; 3]]) -> (Vec<[f64; 3]>, Vec<f64>) {
+    let c = Convention::PROJECT;
+    pred.iter()
+        .zip(truth)
+        .map(|(p, t)| {
+            let abs = [
+                (p[0] - t[0]).abs(),
+                (p[1] - t[1]).abs(),
+                (p[2] - t[2]).abs(),
+            ];
+            let g = geodesic_deg(
+                &c.to_matrix(EulerDeg::new(p[0], p[1], p[2])),
+                &c.to_matrix(EulerDeg::new(t[0], t[1], t[2])),
+            );
+            (abs, g)
+        })
+        .unzip()
+}
+
+pub fn metrics(pred: &[[f64; 3]], truth: &[[f64; 3]]) -> Metrics {
+    let (abs, geo) = frame_errors(pred, truth);
+    let col = |k: usize| abs.iter().map(|a| a[k]).collect::<Vec<_>>();
+    let n = geo.len().max(1) as f64;
+    let share = |v: &[f64], lim: f64| v.iter().filter(|&&g| g < lim).count() as f64 / n;
+    let max_abs: Vec<f64> = abs.iter().map(|a| a[0].max(a[1]).max(a[2])).collect();
+    let mut sorted = geo.clone();
+    sorted.sort_by(f64::total_cmp);
+    Metrics {
+        frames: geo.len(),
+        pitch: mean_std(&col(0)),
+        yaw: mean_std(&col(1)),
+        roll: mean_std(&col(2)),
+        geodesic: mean_std(&geo),
+        geodesic_median: sorted.get(sorted.len() / 2).copied().unwrap_or(f64::NAN),
+        share_under_5: share(&geo, 5.0),
+        share_under_10: share(&geo, 10.0),
+        share_under_15: share(&geo, 15.0),
+        share_all_angles_under_5: share(&max_abs, 5.0),
+        share_all_angles_under_10: share(&max_abs, 10.0),
+        share_all_angles_under_15: share(&max_abs, 15.0),
+    }
+}
+
+/// `eval`'s JSON report.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Report {
+    pub model: PathBuf,
+    pub data: Vec<PathBuf>,
+    pub metrics: Metrics,
+    /// Predicting the mean pose of the evaluated frames for every frame (an oracle constant):
+    /// what a network that learnt nothing scores.
+    pub mean_pose_baseline: Metrics,
+    pub frames_per_sec: f64,
+}
+
+/// Evaluate a trained network on every frame of `store`.
+pub fn evaluate(
+    t: &Trained,
+    store: &CropStore,
+    show_progress: bool,
+) -> Result<(Report, Vec<[f64; 3]>)> {
+    let idx: Vec<usize> = (0..store.len()).collect();
+    let pb = if show_progress {
+        indicatif::ProgressBar::new(idx.len() as u64)
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    let t0 = std::time::Instant::now();
+    let pred = train::predict_frames(&t.net, &t.config, store, &idx, &t.device, Some(&pb))?;
+    let fps = idx.len() as f64 / t0.elapsed().as_secs_f64();
+    pb.finish_and_clear();
+    let truth: Vec<[f64; 3]> = store
+        .meta
+        .iter()
+        .map(|m| m.angles.map(|a| a as f64))
+        .collect();
+    let n = truth.len().max(1) as f64;
+    let mut mean = [0.0; 3];
+    for t in &truth {
+        for k in 0..3 {
+            mean[k] += t[k] / n;
+        }
+    }
+    let baseline = metrics(&vec![mean; truth.len()], &truth);
+    Ok((
+        Report {
+            model: PathBuf::new(),
+            data: store.roots.clone(),
+            metrics: metrics(&pred, &truth),
+            mean_pose_baseline: baseline,
+            frames_per_sec: fps,
+        },
+        pred,
+    ))
+}
+
+/// Published Biwi rows (Table 1 of the paper, datasets.md section 3): method, input, pitch,
+/// roll, yaw.
+pub const TABLE1: &[(&str, &str, &str, &str, &str)] = &[
+    (
+        "Saeed & Al-Hamadi 2015",
+        "RGB+D",
+        "5.0 ± 5.8",
+        "4.3 ± 4.6",
+        "3.9 ± 4.2",
+    ),
+    (
+        "Fanelli et al. 2011",
+        "depth",
+        "8.5 ± 9.9",
+        "7.9 ± 8.3",
+        "8.9 ± 13.0",
+    ),
+    (
+        "Yang et al. 2012",
+        "RGB+D",
+        "9.1 ± 7.4",
+        "7.4 ± 4.9",
+        "8.9 ± 8.2",
+    ),
+    ("Baltrušaitis et al. 2012", "RGB+D", "5.1", "11.2", "6.29"),
+    (
+        "Papazov et al. 2015",
+        "depth",
+        "3.0 ± 9.6",
+        "2.5 ± 7.4",
+        "3.8 ± 16.0",
+    ),
+    (
+        "Venturelli 2017, single",
+        "depth",
+        "2.8 ± 3.2",
+        "2.3 ± 2.9",
+        "3.6 ± 4.1",
+    ),
+    (
+        "Venturelli 2017, Siamese",
+        "depth",
+        "2.3 ± 2.7",
+        "2.1 ± 2.2",
+        "2.8 ± 3.3",
+    ),
+];
+
+/// Table 1's layout with the published rows and ours.
+pub fn table(ours: &[(String, &Metrics)]) -> String {
+    let mut s = String::new();
+    s.push_str(&format!(
+        "{:<34} {:<6} {:>14} {:>14} {:>14}\n",
+        "method", "input", "pitch", "roll", "yaw"
+    ));
+    s.push_str(&format!("{}\n", "-".repeat(86)));
+    for (m, i, p, r, y) in TABLE1 {
+        s.push_str(&format!("{m:<34} {i:<6} {p:>14} {r:>14} {y:>14}\n"));
+    }
+    let f = |v: &MeanStd| format!("{:.2} ± {:.2}", v.mean, v.std);
+    for (name, m) in ours {
+        s.push_str(&format!(
+            "{:<34} {:<6} {:>14} {:>14} {:>14}\n",
+            name,
+            "depth",
+            f(&m.pitch),
+            f(&m.roll),
+            f(&m.yaw)
+        ));
+    }
+    s.push_str(
+        "(published rows: trained on Biwi, tested on Biwi sequences 11 and 12; ours: the frames \
+         given to --data, so not comparable unless that is the Biwi protocol)\n",
+    );
+    s
+}
+
+/// Per-frame error plot and error-versus-angle histograms (10-degree bins of the true angle,
+/// mean absolute error per bin), as the paper's figures.
+pub fn plot_errors(dir: &Path, pred: &[[f64; 3]], truth: &[[f64; 3]]) -> Result<()> {
+    let (abs, _) = frame_errors(pred, truth);
+    let names = ["pitch", "yaw", "roll"];
+    let per_frame = Panel {
+        title: "absolute error per frame, degrees",
+        x_label: "frame",
+        series: (0..3)
+            .map(|k| Series {
+                name: names[k],
+                points: abs
+                    .iter()
+                    .enumerate()
+                    .map(|(i, a)| (i as f64, a[k]))
+                    .collect(),
+            })
+            .collect(),
+        log_y: false,
+        dots: true,
+        bar_width: None,
+    };
+    save_panels(
+        &dir.join("errors_per_frame.png"),
+        &[per_frame],
+        1,
+        1000,
+        380,
+    )?;
+    let bin = 10.0;
+    let titles = [
+        "pitch: mean abs error vs true pitch",
+        "yaw: mean abs error vs true yaw",
+        "roll: mean abs error vs true roll",
+    ];
+    let panels: Vec<Panel> = (0..3)
+        .map(|k| {
+            let mut bins: std::collections::BTreeMap<i64, (f64, usize)> = Default::default();
+            for (a, t) in abs.iter().zip(truth) {
+                let b = (t[k] / bin).floor() as i64;
+                let e = bins.entry(b).or_default();
+                e.0 += a[k];
+                e.1 += 1;
+            }
+            Panel {
+                title: titles[k],
+                x_label: "true angle, degrees (10-degree bins)",
+                series: vec![Series {
+                    name: names[k],
+                    points: bins
+                        .iter()
+                        .map(|(b, (s, n))| ((*b as f64 + 0.5) * bin, s / *n as f64))
+                        .collect(),
+                }],
+                log_y: false,
+                dots: false,
+                bar_width: Some(bin * 0.9),
+            }
+        })
+        .collect();
+    save_panels(&dir.join("errors_vs_angle.png"), &panels, 3, 460, 340)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn metrics_of_known_errors() {
+        let truth = vec![[0.0, 0.0, 0.0], [10.0, 20.0, 30.0]];
+        let pred = vec![[1.0, 0.0, 0.0], [10.0, 26.0, 30.0]];
+        let m = metrics(&pred, &truth);
+        assert!((m.pitch.mean - 0.5).abs() < 1e-12 && (m.pitch.std - 0.5).abs() < 1e-12);
+        assert!((m.yaw.mean - 3.0).abs() < 1e-12);
+        assert_eq!(m.roll.mean, 0.0);
+        assert!((m.geodesic.mean - 3.5).abs() < 0.5, "{:?}", m.geodesic);
+        assert_eq!(m.share_under_5, 0.5);
+        assert_eq!(m.share_under_10, 1.0);
+        assert!(table(&[("ours".into(), &m)]).contains("0.50 ± 0.50"));
+    }
+}

@@ -1,0 +1,208 @@
+//! The network of Venturelli et al. (VISAPP 2017), one branch of the Siamese pair.
+//!
+//! Input 1 x 64 x 64 (a normalised depth crop). Unpadded convolutions, tanh after every layer but
+//! the last, max-pooling 2x2 applied *before* the tanh (tanh is increasing, so
+//! `pool(tanh(x)) == tanh(pool(x))` exactly, with 4x fewer tanh evaluations):
+//!
+//! | layer | output |
+//! |---|---|
+//! | conv 5x5 x30, pool 2, tanh | 30 x 60 x 60 -> 30 x 30 x 30 |
+//! | conv 5x5 x30, pool 2, tanh | 30 x 26 x 26 -> 30 x 13 x 13 |
+//! | conv 4x4 x30, pool 2, tanh | 30 x 10 x 10 -> 30 x 5 x 5 |
+//! | conv 3x3 x30, tanh | 30 x 3 x 3 |
+//! | conv 3x3 x120, tanh | 120 x 1 x 1 |
+//! | FC 120 -> 84, tanh | 84 |
+//! | FC 84 -> 3 (linear) | pitch, yaw, roll / [`HeadPoseNetConfig::angle_scale_deg`] |
+//!
+//! About 19.5 M multiply-adds a frame ([`HeadPoseNetConfig::multiply_adds`]).
+//!
+//! **Output scale**: the three outputs are (pitch, yaw, roll) in degrees (project convention,
+//! `headpose_core::Convention::PROJECT`) divided by `angle_scale_deg` = 90, so +-90 degrees maps
+//! to +-1 (the paper normalises angles to [-1, 1]).
+
+use burn::config::Config;
+use burn::module::Module;
+use burn::nn::conv::{Conv2d, Conv2dConfig};
+use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
+use burn::nn::{Linear, LinearConfig};
+use burn::tensor::{Device, Tensor};
+
+/// Architecture of one branch. Saved as `model.json` beside the weights.
+#[derive(Config, Debug, PartialEq)]
+pub struct HeadPoseNetConfig {
+    /// Input side, pixels.
+    #[config(default = 64)]
+    pub input_size: usize,
+    /// Filters of the four 30-filter convolutions.
+    #[config(default = 30)]
+    pub filters: usize,
+    /// Filters of the last convolution (the 1x1 feature vector).
+    #[config(default = 120)]
+    pub features: usize,
+    /// Hidden units of the first fully connected layer.
+    #[config(default = 84)]
+    pub hidden: usize,
+    /// Degrees that map to an output of 1 (pitch, yaw and roll alike).
+    #[config(default = 90.0)]
+    pub angle_scale_deg: f64,
+}
+
+impl HeadPoseNetConfig {
+    /// Spatial sizes after each layer: conv1, pool1, conv2, pool2, conv3, pool3, conv4, conv5.
+    pub fn sizes(&self) -> [usize; 8] {
+        let c1 = self.input_size - 4;
+        let p1 = c1 / 2;
+        let c2 = p1 - 4;
+        let p2 = c2 / 2;
+        let c3 = p2 - 3;
+        let p3 = c3 / 2;
+        let c4 = p3 - 2;
+        let c5 = c4 - 2;
+        [c1, p1, c2, p2, c3, p3, c4, c5]
+    }
+
+    /// Multiply-adds of one forward pass.
+    pub fn multiply_adds(&self) -> u64 {
+        let s = self.sizes().map(|v| v as u64);
+        let f = self.filters as u64;
+        s[0] * s[0] * f * 25
+            + s[2] * s[2] * f * f * 25
+            + s[4] * s[4] * f * f * 16
+            + s[6] * s[6] * f * f * 9
+            + s[7] * s[7] * self.features as u64 * f * 9
+            + self.features as u64 * self.hidden as u64
+            + self.hidden as u64 * 3
+    }
+
+    pub fn init(&self, device: &Device) -> HeadPoseNet {
+        assert_eq!(
+            self.sizes()[7],
+            1,
+            "input size {} does not end at 1x1",
+            self.input_size
+        );
+        let f = self.filters;
+        let conv =
+            |cin: usize, cout: usize, k: usize| Conv2dConfig::new([cin, cout], [k, k]).init(device);
+        HeadPoseNet {
+            conv1: conv(1, f, 5),
+            conv2: conv(f, f, 5),
+            conv3: conv(f, f, 4),
+            conv4: conv(f, f, 3),
+            conv5: conv(f, self.features, 3),
+            pool: MaxPool2dConfig::new([2, 2]).init(),
+            fc1: LinearConfig::new(self.features, self.hidden).init(device),
+            fc2: LinearConfig::new(self.hidden, 3).init(device),
+        }
+    }
+}
+
+/// One branch of the Siamese network (the two branches share these weights).
+#[derive(Module, Debug)]
+pub struct HeadPoseNet {
+    pub conv1: Conv2d,
+    pub conv2: Conv2d,
+    pub conv3: Conv2d,
+    pub conv4: Conv2d,
+    pub conv5: Conv2d,
+    pub pool: MaxPool2d,
+    pub fc1: Linear,
+    pub fc2: Linear,
+}
+
+impl HeadPoseNet {
+    /// `[batch, 1, 64, 64]` -> `[batch, 3]` (pitch, yaw, roll, scaled).
+    pub fn forward(&self, x: Tensor<4>) -> Tensor<2> {
+        self.forward_traced(x, &mut |_, _| {})
+    }
+
+    /// Forward pass that reports every intermediate shape to `trace` (layer name, dims).
+    pub fn forward_traced(
+        &self,
+        x: Tensor<4>,
+        trace: &mut dyn FnMut(&str, Vec<usize>),
+    ) -> Tensor<2> {
+        let x = self.conv1.forward(x);
+        trace("conv1", x.dims().to_vec());
+        let x = self.pool.forward(x).tanh();
+        trace("pool1", x.dims().to_vec());
+        let x = self.conv2.forward(x);
+        trace("conv2", x.dims().to_vec());
+        let x = self.pool.forward(x).tanh();
+        trace("pool2", x.dims().to_vec());
+        let x = self.conv3.forward(x);
+        trace("conv3", x.dims().to_vec());
+        let x = self.pool.forward(x).tanh();
+        trace("pool3", x.dims().to_vec());
+        let x = self.conv4.forward(x).tanh();
+        trace("conv4", x.dims().to_vec());
+        let x = self.conv5.forward(x).tanh();
+        trace("conv5", x.dims().to_vec());
+        let x: Tensor<2> = x.flatten(1, 3);
+        let x = self.fc1.forward(x).tanh();
+        trace("fc1", x.dims().to_vec());
+        let x = self.fc2.forward(x);
+        trace("fc2", x.dims().to_vec());
+        x
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shapes_run_as_in_the_paper() {
+        let cfg = HeadPoseNetConfig::new();
+        assert_eq!(cfg.sizes(), [60, 30, 26, 13, 10, 5, 3, 1]);
+        let ma = cfg.multiply_adds();
+        assert!((19_400_000..19_600_000).contains(&ma), "{ma}");
+        let device = Device::flex();
+        let net = cfg.init(&device);
+        let mut seen = Vec::new();
+        let y = net.forward_traced(Tensor::zeros([2, 1, 64, 64], &device), &mut |n, d| {
+            seen.push((n.to_string(), d))
+        });
+        assert_eq!(y.dims(), [2, 3]);
+        let want: Vec<(&str, Vec<usize>)> = vec![
+            ("conv1", vec![2, 30, 60, 60]),
+            ("pool1", vec![2, 30, 30, 30]),
+            ("conv2", vec![2, 30, 26, 26]),
+            ("pool2", vec![2, 30, 13, 13]),
+            ("conv3", vec![2, 30, 10, 10]),
+            ("pool3", vec![2, 30, 5, 5]),
+            ("conv4", vec![2, 30, 3, 3]),
+            ("conv5", vec![2, 120, 1, 1]),
+            ("fc1", vec![2, 84]),
+            ("fc2", vec![2, 3]),
+        ];
+        let got: Vec<(&str, Vec<usize>)> =
+            seen.iter().map(|(n, d)| (n.as_str(), d.clone())).collect();
+        assert_eq!(got, want);
+    }
+
+    #[test]
+    fn config_and_weights_round_trip() {
+        let dir = tempfile::tempdir().unwrap();
+        let cfg = HeadPoseNetConfig::new().with_angle_scale_deg(60.0);
+        cfg.save(dir.path().join("model.json")).unwrap();
+        let back = HeadPoseNetConfig::load(dir.path().join("model.json")).unwrap();
+        assert_eq!(back, cfg);
+
+        let device = Device::flex();
+        let net = cfg.init(&device);
+        let x = Tensor::<4>::random(
+            [3, 1, 64, 64],
+            burn::tensor::Distribution::Normal(0.0, 1.0),
+            &device,
+        );
+        let y = net.forward(x.clone()).into_data().try_to_vec::<f32>().unwrap();
+        net.save_file(dir.path().join("w.bpk")).unwrap();
+        let fresh = back
+            .init(&device)
+            .try_load_file(dir.path().join("w.bpk"))
+            .unwrap();
+        let y2 = fresh.forward(x).into_data().try_to_vec::<f32>().unwrap();
+        assert_eq!(y, y2);
+    }
+}

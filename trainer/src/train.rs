@@ -1,0 +1,639 @@
+//! The training loop (hand-written: burn-train is not used), checkpoints, resume, the JSON log
+//! and the curves.
+//!
+//! Run folder layout (`--out RUN`):
+//! - `train.json`: the [`TrainConfig`] (with the model config inside);
+//! - `model.json`: the [`HeadPoseNetConfig`], saved with the weights;
+//! - `best.bpk`: weights of the epoch with the lowest validation MAE (burnpack);
+//! - `last.bpk`, `last-optim.bpk`: the latest epoch's weights and optimiser state (resume);
+//! - `log.json`: per-epoch loss, validation MAE, samples per second ([`TrainLog`]);
+//! - `run.json`: data folders, split, preprocessing ([`RunInfo`]);
+//! - `curves.png`: loss and validation MAE per epoch;
+//! - `data/crops-*.bin`: the preprocessed crop cache.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use burn::config::Config;
+use burn::module::Module;
+use burn::optim::decay::WeightDecayConfig;
+use burn::optim::momentum::MomentumConfig;
+use burn::optim::{GradientsParams, SgdConfig};
+use burn::tensor::{Device, Tensor, TensorData};
+use indicatif::{ProgressBar, ProgressStyle};
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::backend::BackendKind;
+use crate::data::{self, AugmentConfig, CropStore, PairSampler};
+use crate::model::{HeadPoseNet, HeadPoseNetConfig};
+use crate::plot::{Panel, Series, save_panels};
+use crate::preprocess::INPUT_SIZE;
+
+/// How the squared errors of a batch are reduced.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum LossReduction {
+    /// The paper's `sum ||y - f(x)||^2` over the batch.
+    Sum,
+    /// The same divided by the batch size (the default: at lr 0.1 the sum diverges).
+    Mean,
+}
+
+/// Learning-rate schedule from `lr_start` to `lr_end` over all epochs, updated every step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum LrSchedule {
+    /// Geometric: `lr_start * (lr_end / lr_start)^t`, t from 0 to 1.
+    Exponential,
+    /// Linear from `lr_start` to `lr_end`.
+    Linear,
+}
+
+/// Everything that defines a training run.
+#[derive(Config, Debug)]
+pub struct TrainConfig {
+    #[config(default = "HeadPoseNetConfig::new()")]
+    pub model: HeadPoseNetConfig,
+    #[config(default = "AugmentConfig::new()")]
+    pub augment: AugmentConfig,
+    #[config(default = 30)]
+    pub epochs: usize,
+    #[config(default = 64)]
+    pub batch_size: usize,
+    #[config(default = 0.1)]
+    pub lr_start: f64,
+    #[config(default = 0.001)]
+    pub lr_end: f64,
+    #[config(default = "LrSchedule::Exponential")]
+    pub lr_schedule: LrSchedule,
+    #[config(default = 0.9)]
+    pub momentum: f64,
+    /// SGD momentum dampening: 0 as PyTorch and the paper (burn's default is 0.1).
+    #[config(default = 0.0)]
+    pub dampening: f64,
+    #[config(default = 5e-4)]
+    pub weight_decay: f64,
+    /// Siamese training (`L = L_cnn1 + L_cnn2 + L_siam`); false = the single-network baseline.
+    #[config(default = true)]
+    pub siamese: bool,
+    /// Pairs only where all three angles differ by at least this, degrees.
+    #[config(default = 30.0)]
+    pub min_pair_diff_deg: f64,
+    #[config(default = "LossReduction::Mean")]
+    pub loss_reduction: LossReduction,
+    /// Share of identities held out for validation.
+    #[config(default = 0.15)]
+    pub val_fraction: f64,
+    #[config(default = 42)]
+    pub seed: u64,
+    /// At most this many frames from each dataset folder (evenly spaced).
+    pub max_frames: Option<usize>,
+}
+
+impl TrainConfig {
+    /// Learning rate at training progress `t` in [0, 1].
+    pub fn lr_at(&self, t: f64) -> f64 {
+        let t = t.clamp(0.0, 1.0);
+        match self.lr_schedule {
+            LrSchedule::Exponential => self.lr_start * (self.lr_end / self.lr_start).powf(t),
+            LrSchedule::Linear => self.lr_start + (self.lr_end - self.lr_start) * t,
+        }
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        if self.epochs == 0 {
+            bail!("--epochs must be at least 1");
+        }
+        if self.batch_size == 0 {
+            bail!("--batch-size must be at least 1");
+        }
+        if !(self.lr_start > 0.0 && self.lr_end > 0.0) {
+            bail!("learning rates must be positive");
+        }
+        if !(0.0..1.0).contains(&self.val_fraction) || self.val_fraction == 0.0 {
+            bail!("--val-fraction must be in (0, 1)");
+        }
+        if !(0.0..=180.0).contains(&self.min_pair_diff_deg) {
+            bail!("--min-pair-diff must be between 0 and 180 degrees");
+        }
+        Ok(())
+    }
+}
+
+/// One epoch of the log.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpochLog {
+    pub epoch: usize,
+    pub lr: f64,
+    /// Mean loss per training sample (pair in Siamese mode), angles scaled to [-1, 1].
+    pub train_loss: f64,
+    /// Validation MAE, degrees: pitch, yaw, roll.
+    pub val_mae_deg: [f64; 3],
+    pub val_mae_mean_deg: f64,
+    /// Network images through forward + backward per second (two per Siamese pair).
+    pub samples_per_sec: f64,
+    pub seconds: f64,
+    pub steps: usize,
+}
+
+/// The run's `log.json`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct TrainLog {
+    pub epochs: Vec<EpochLog>,
+    pub best_epoch: Option<usize>,
+    pub best_val_mae_mean_deg: Option<f64>,
+}
+
+/// The run's `run.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunInfo {
+    pub data: Vec<PathBuf>,
+    pub train_frames: usize,
+    pub val_frames: usize,
+    pub val_identities: Vec<u32>,
+    /// Median of (head centre depth - median measured depth around its pixel), mm: what
+    /// `predict --center-px` adds to the depth it measures.
+    pub center_offset_mm: f32,
+    pub backend: String,
+    pub burn_version: String,
+    pub preprocessing: String,
+    pub output_scale: String,
+}
+
+/// Options of a run that are not part of its configuration.
+#[derive(Debug, Clone)]
+pub struct TrainOptions {
+    pub data: Vec<PathBuf>,
+    pub out: PathBuf,
+    pub backend: BackendKind,
+    pub progress: bool,
+    /// Stop after this many epochs *in this invocation* (as an interruption would); the run
+    /// resumes when started again.
+    pub stop_after: Option<usize>,
+}
+
+pub struct TrainOutcome {
+    pub log: TrainLog,
+    pub info: RunInfo,
+}
+
+pub const TRAIN_CONFIG: &str = "train.json";
+pub const MODEL_CONFIG: &str = "model.json";
+pub const BEST: &str = "best.bpk";
+pub const LAST: &str = "last.bpk";
+pub const LAST_OPTIM: &str = "last-optim.bpk";
+pub const LOG: &str = "log.json";
+pub const RUN_INFO: &str = "run.json";
+pub const CURVES: &str = "curves.png";
+
+fn write_json<T: Serialize>(path: &Path, v: &T) -> Result<()> {
+    let tmp = path.with_extension("json.tmp");
+    std::fs::write(&tmp, serde_json::to_string_pretty(v)?)
+        .with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))
+}
+
+fn save_module(net: HeadPoseNet, path: &Path) -> Result<()> {
+    let tmp = path.with_extension("bpk.tmp");
+    net.save_file(&tmp)
+        .map_err(|e| anyhow::anyhow!("{e}"))
+        .with_context(|| format!("saving weights {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("saving weights {}", path.display()))
+}
+
+/// Stack network inputs into a `[n, 1, 64, 64]` tensor.
+pub fn batch_tensor(inputs: Vec<f32>, n: usize, device: &Device) -> Tensor<4> {
+    Tensor::from_data(
+        TensorData::new(inputs, [n, 1, INPUT_SIZE, INPUT_SIZE]),
+        device,
+    )
+}
+
+fn targets(store: &CropStore, idx: &[usize], scale: f64, device: &Device) -> Tensor<2> {
+    let mut v = Vec::with_capacity(idx.len() * 3);
+    for &i in idx {
+        v.extend(
+            store.meta[i]
+                .angles
+                .iter()
+                .map(|a| (*a as f64 / scale) as f32),
+        );
+    }
+    Tensor::from_data(TensorData::new(v, [idx.len(), 3]), device)
+}
+
+fn augmented(
+    store: &CropStore,
+    idx: &[usize],
+    aug: &AugmentConfig,
+    seed: u64,
+    device: &Device,
+) -> Tensor<4> {
+    let inputs: Vec<f32> = idx
+        .par_iter()
+        .enumerate()
+        .flat_map_iter(|(k, &i)| {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed ^ (k as u64).wrapping_mul(0x9E37_79B9));
+            data::augment(&store.crop(i), aug, &mut rng)
+        })
+        .collect();
+    batch_tensor(inputs, idx.len(), device)
+}
+
+/// Predicted angles (degrees: pitch, yaw, roll) of frames `idx` without augmentation.
+pub fn predict_frames(
+    net: &HeadPoseNet,
+    cfg: &HeadPoseNetConfig,
+    store: &CropStore,
+    idx: &[usize],
+    device: &Device,
+    progress: Option<&ProgressBar>,
+) -> Result<Vec<[f64; 3]>> {
+    let mut out = Vec::with_capacity(idx.len());
+    for chunk in idx.chunks(128) {
+        let inputs: Vec<f32> = chunk
+            .par_iter()
+            .flat_map_iter(|&i| store.input(i))
+            .collect();
+        let x = batch_tensor(inputs, chunk.len(), device);
+        let y = net.forward(x).into_data();
+        let y = y
+            .try_to_vec::<f32>()
+            .map_err(|e| anyhow::anyhow!("reading predictions: {e:?}"))?;
+        for r in y.chunks_exact(3) {
+            out.push([
+                r[0] as f64 * cfg.angle_scale_deg,
+                r[1] as f64 * cfg.angle_scale_deg,
+                r[2] as f64 * cfg.angle_scale_deg,
+            ]);
+        }
+        if let Some(pb) = progress {
+            pb.inc(chunk.len() as u64);
+        }
+    }
+    Ok(out)
+}
+
+/// Mean absolute error per angle, degrees.
+pub fn mae(pred: &[[f64; 3]], store: &CropStore, idx: &[usize]) -> [f64; 3] {
+    let mut s = [0.0; 3];
+    for (p, &i) in pred.iter().zip(idx) {
+        for k in 0..3 {
+            s[k] += (p[k] - store.meta[i].angles[k] as f64).abs();
+        }
+    }
+    s.map(|v| v / idx.len().max(1) as f64)
+}
+
+fn bar(len: u64, show: bool) -> ProgressBar {
+    if !show {
+        return ProgressBar::hidden();
+    }
+    let pb = ProgressBar::new(len);
+    pb.set_style(
+        ProgressStyle::with_template(
+            "{prefix:>10} [{elapsed_precise}] {wide_bar} {pos}/{len} steps {msg}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    pb
+}
+
+fn compare_configs(old: &TrainConfig, new: &TrainConfig) -> Vec<String> {
+    let (a, b) = (
+        serde_json::to_value(old).unwrap_or_default(),
+        serde_json::to_value(new).unwrap_or_default(),
+    );
+    let mut diffs = Vec::new();
+    if let (Some(a), Some(b)) = (a.as_object(), b.as_object()) {
+        for (k, va) in a {
+            let vb = b.get(k).cloned().unwrap_or_default();
+            if *va != vb {
+                diffs.push(format!("{k}: {va} in the run, {vb} now"));
+            }
+        }
+    }
+    diffs
+}
+
+/// Train (or resume) a run. Returns the log; writes everything into `opts.out`.
+pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
+    cfg.validate()?;
+    let out = &opts.out;
+    std::fs::create_dir_all(out)
+        .with_context(|| format!("creating run folder {}", out.display()))?;
+    let data_abs: Vec<PathBuf> = opts
+        .data
+        .iter()
+        .map(|d| std::fs::canonicalize(d).unwrap_or_else(|_| d.clone()))
+        .collect();
+
+    // Resume or start.
+    let cfg_path = out.join(TRAIN_CONFIG);
+    let mut log = TrainLog::default();
+    if cfg_path.exists() {
+        let old = TrainConfig::load(&cfg_path)
+            .map_err(|e| anyhow::anyhow!("{e}"))
+            .with_context(|| format!("reading {}", cfg_path.display()))?;
+        let diffs = compare_configs(&old, cfg);
+        if !diffs.is_empty() {
+            bail!(
+                "{} already holds a run with another configuration ({}); rerun with the same flags to \
+                 resume it, or choose another --out",
+                out.display(),
+                diffs.join("; ")
+            );
+        }
+        if let Ok(b) = std::fs::read(out.join(RUN_INFO)) {
+            let info: RunInfo = serde_json::from_slice(&b).context("reading run.json")?;
+            if info.data != data_abs {
+                bail!(
+                    "{} was trained on {:?}, not on {:?}: rerun with the same --data to resume, or \
+                     choose another --out",
+                    out.display(),
+                    info.data,
+                    data_abs
+                );
+            }
+        }
+        if let Ok(b) = std::fs::read(out.join(LOG)) {
+            log = serde_json::from_slice(&b).context("reading log.json")?;
+        }
+    }
+    cfg.save(&cfg_path)
+        .with_context(|| format!("writing {}", cfg_path.display()))?;
+    cfg.model
+        .save(out.join(MODEL_CONFIG))
+        .with_context(|| format!("writing {}", out.join(MODEL_CONFIG).display()))?;
+
+    // Data.
+    let store = data::load(
+        &opts.data,
+        Some(&out.join("data")),
+        cfg.max_frames,
+        opts.progress,
+    )?;
+    let mut split_rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+    let (train_idx, val_idx, val_ids) =
+        data::split_by_identity(&store.meta, cfg.val_fraction, &mut split_rng)?;
+    let info = RunInfo {
+        data: data_abs,
+        train_frames: train_idx.len(),
+        val_frames: val_idx.len(),
+        val_identities: val_ids,
+        center_offset_mm: store.median_center_offset(),
+        backend: opts.backend.name().into(),
+        burn_version: "0.22.1".into(),
+        preprocessing: "crop w = fx R / Z, h = fy R / Z around the head centre pixel, R = 300 mm; \
+                        depth - Z clipped to +-150 mm; 64x64 area average over measured pixels; \
+                        mean 0 / variance 1 over measured pixels, holes = normalised +150 mm (far)"
+            .into(),
+        output_scale: format!(
+            "outputs are (pitch, yaw, roll) degrees / {} (project convention, fanelli)",
+            cfg.model.angle_scale_deg
+        ),
+    };
+    write_json(&out.join(RUN_INFO), &info)?;
+
+    let device = opts.backend.device()?;
+    let ad = device.clone().autodiff();
+    device.seed(cfg.seed);
+    let mut net = cfg.model.init(&ad);
+    let sgd = SgdConfig::new()
+        .with_momentum(Some(
+            MomentumConfig::new()
+                .with_momentum(cfg.momentum)
+                .with_dampening(cfg.dampening)
+                .with_nesterov(false),
+        ))
+        .with_weight_decay(Some(WeightDecayConfig::new(cfg.weight_decay as f32)));
+    let mut optim = sgd.init();
+    let start_epoch = log.epochs.len();
+    if start_epoch > 0 {
+        if start_epoch >= cfg.epochs {
+            if opts.progress {
+                eprintln!(
+                    "{}: all {} epochs are done (best epoch {:?}); nothing to train",
+                    out.display(),
+                    cfg.epochs,
+                    log.best_epoch
+                );
+            }
+            return Ok(TrainOutcome { log, info });
+        }
+        net = net
+            .try_load_file(out.join(LAST))
+            .map_err(|e| anyhow::anyhow!("{e}"))
+            .with_context(|| format!("resuming from {}", out.join(LAST).display()))?;
+        optim = optim
+            .load(out.join(LAST_OPTIM))
+            .map_err(|e| anyhow::anyhow!("{e}"))
+            .with_context(|| format!("resuming from {}", out.join(LAST_OPTIM).display()))?;
+        if opts.progress {
+            eprintln!("resuming {} after epoch {start_epoch}", out.display());
+        }
+    }
+
+    let scale = cfg.model.angle_scale_deg;
+    let train_angles: Vec<[f32; 3]> = train_idx.iter().map(|&i| store.meta[i].angles).collect();
+    let mut sampler = PairSampler::new(train_angles, cfg.min_pair_diff_deg as f32);
+    let bs = cfg.batch_size;
+
+    let end_epoch = opts
+        .stop_after
+        .map_or(cfg.epochs, |n| (start_epoch + n).min(cfg.epochs));
+    for epoch in start_epoch..end_epoch {
+        let mut rng = ChaCha8Rng::seed_from_u64(
+            cfg.seed ^ (epoch as u64 + 1).wrapping_mul(0x2545_F491_4F6C_DD1D),
+        );
+        // Batches of (anchor, partner) training indices; partner None in single mode. Both modes
+        // put the same number of images through the network per epoch (2 x train frames).
+        let batches: Vec<(Vec<usize>, Option<Vec<usize>>)> = if cfg.siamese {
+            let pairs = sampler.epoch(&mut rng);
+            if pairs.is_empty() {
+                bail!(
+                    "no training pair has all three angles {} degrees apart: lower --min-pair-diff \
+                     or train with --no-siamese",
+                    cfg.min_pair_diff_deg
+                );
+            }
+            pairs
+                .chunks(bs)
+                .map(|c| {
+                    (
+                        c.iter().map(|p| train_idx[p.0]).collect(),
+                        Some(c.iter().map(|p| train_idx[p.1]).collect()),
+                    )
+                })
+                .collect()
+        } else {
+            let mut order: Vec<usize> = train_idx.iter().chain(train_idx.iter()).copied().collect();
+            order.shuffle(&mut rng);
+            order.chunks(bs).map(|c| (c.to_vec(), None)).collect()
+        };
+        let nb = batches.len();
+        let pb = bar(nb as u64, opts.progress);
+        pb.set_prefix(format!("epoch {}/{}", epoch + 1, cfg.epochs));
+        let t0 = Instant::now();
+        let (mut loss_sum, mut loss_n, mut images) = (0.0f64, 0usize, 0usize);
+        let mut lr = cfg.lr_start;
+        for (b, (a, p)) in batches.iter().enumerate() {
+            lr = cfg.lr_at((epoch as f64 + b as f64 / nb as f64) / cfg.epochs as f64);
+            let seed = rng.next_u64_compat();
+            let x1 = augmented(&store, a, &cfg.augment, seed, &ad);
+            let t1 = targets(&store, a, scale, &ad);
+            let y1 = net.forward(x1);
+            let d1 = y1.clone() - t1.clone();
+            let mut loss = (d1.clone() * d1).sum();
+            if let Some(p) = p {
+                let x2 = augmented(&store, p, &cfg.augment, seed ^ 0xABCD_EF01, &ad);
+                let t2 = targets(&store, p, scale, &ad);
+                let y2 = net.forward(x2);
+                let d2 = y2.clone() - t2.clone();
+                let ds = (y1 - y2) - (t1 - t2);
+                loss = loss + (d2.clone() * d2).sum() + (ds.clone() * ds).sum();
+                images += 2 * a.len();
+            } else {
+                images += a.len();
+            }
+            let n = a.len();
+            let loss = match cfg.loss_reduction {
+                LossReduction::Sum => loss,
+                LossReduction::Mean => loss.div_scalar(n as f32),
+            };
+            let lv: f32 = loss.clone().into_scalar::<f32>();
+            let per_sample = match cfg.loss_reduction {
+                LossReduction::Sum => lv as f64 / n as f64,
+                LossReduction::Mean => lv as f64,
+            };
+            if !per_sample.is_finite() {
+                bail!(
+                    "the loss diverged (non-finite) at epoch {} step {b}, lr {lr:.4}: lower \
+                     --lr-start, or use --loss-reduction mean",
+                    epoch + 1
+                );
+            }
+            loss_sum += per_sample * n as f64;
+            loss_n += n;
+            let grads = GradientsParams::from_grads(loss.backward(), &net);
+            net = optim.step(lr, net, grads);
+            pb.inc(1);
+            if b % 4 == 0 {
+                pb.set_message(format!(
+                    "loss {:.4} lr {lr:.4} {:.0} img/s",
+                    loss_sum / loss_n as f64,
+                    images as f64 / t0.elapsed().as_secs_f64()
+                ));
+            }
+        }
+        let seconds = t0.elapsed().as_secs_f64();
+        pb.finish_and_clear();
+
+        // Validation on held-out identities, without augmentation.
+        let valid = net.valid();
+        let pred = predict_frames(&valid, &cfg.model, &store, &val_idx, &device, None)?;
+        let m = mae(&pred, &store, &val_idx);
+        let mean = (m[0] + m[1] + m[2]) / 3.0;
+        let entry = EpochLog {
+            epoch: epoch + 1,
+            lr,
+            train_loss: loss_sum / loss_n.max(1) as f64,
+            val_mae_deg: m,
+            val_mae_mean_deg: mean,
+            samples_per_sec: images as f64 / seconds,
+            seconds,
+            steps: nb,
+        };
+        if opts.progress {
+            eprintln!(
+                "epoch {:>3}/{}: loss {:.5}  val MAE pitch {:.2} yaw {:.2} roll {:.2} (mean {:.2}) deg  \
+                 {:.0} samples/s  lr {:.4}",
+                epoch + 1,
+                cfg.epochs,
+                entry.train_loss,
+                m[0],
+                m[1],
+                m[2],
+                mean,
+                entry.samples_per_sec,
+                lr
+            );
+        }
+        // Checkpoint: best first, then last + optimiser, then the log that marks the epoch done.
+        let best = log.best_val_mae_mean_deg.is_none_or(|b| mean < b);
+        if best {
+            save_module(valid.clone(), &out.join(BEST))?;
+            log.best_epoch = Some(epoch + 1);
+            log.best_val_mae_mean_deg = Some(mean);
+        }
+        save_module(net.clone(), &out.join(LAST))?;
+        let tmp = out.join("last-optim.bpk.tmp");
+        optim
+            .save(&tmp)
+            .map_err(|e| anyhow::anyhow!("{e}"))
+            .with_context(|| format!("saving optimiser state {}", tmp.display()))?;
+        std::fs::rename(&tmp, out.join(LAST_OPTIM))?;
+        log.epochs.push(entry);
+        write_json(&out.join(LOG), &log)?;
+        plot_curves(&out.join(CURVES), &log)?;
+    }
+    Ok(TrainOutcome { log, info })
+}
+
+/// Training loss and validation MAE per epoch.
+pub fn plot_curves(path: &Path, log: &TrainLog) -> Result<()> {
+    let ep = |f: &dyn Fn(&EpochLog) -> f64| -> Vec<(f64, f64)> {
+        log.epochs.iter().map(|e| (e.epoch as f64, f(e))).collect()
+    };
+    let panels = [
+        Panel {
+            title: "training loss per sample (log)",
+            x_label: "epoch",
+            series: vec![Series {
+                name: "loss",
+                points: ep(&|e| e.train_loss),
+            }],
+            log_y: true,
+            dots: false,
+            bar_width: None,
+        },
+        Panel {
+            title: "validation MAE, degrees",
+            x_label: "epoch",
+            series: vec![
+                Series {
+                    name: "pitch",
+                    points: ep(&|e| e.val_mae_deg[0]),
+                },
+                Series {
+                    name: "yaw",
+                    points: ep(&|e| e.val_mae_deg[1]),
+                },
+                Series {
+                    name: "roll",
+                    points: ep(&|e| e.val_mae_deg[2]),
+                },
+            ],
+            log_y: false,
+            dots: false,
+            bar_width: None,
+        },
+    ];
+    save_panels(path, &panels, 2, 560, 360)
+}
+
+/// `rand` 0.9's `next_u64` lives on `RngCore`; this keeps the call site short.
+trait NextU64 {
+    fn next_u64_compat(&mut self) -> u64;
+}
+
+impl NextU64 for ChaCha8Rng {
+    fn next_u64_compat(&mut self) -> u64 {
+        rand::RngCore::next_u64(self)
+    }
+}

@@ -1,0 +1,99 @@
+//! A short training on a tiny analytic dataset: the loss falls and the predictions on held-out
+//! identities beat the mean-pose baseline; rerunning the command resumes instead of restarting.
+
+use headpose_train::data::AugmentConfig;
+use headpose_train::eval::{evaluate, load_trained};
+use headpose_train::synth::{SynthSpec, write_dataset};
+use headpose_train::train::{TrainOptions, train};
+use headpose_train::{BackendKind, TrainConfig};
+
+#[test]
+fn short_training_learns_and_resumes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    std::fs::create_dir_all(&data).unwrap();
+    write_dataset(
+        &data,
+        &SynthSpec {
+            frames: 192,
+            identities: 4,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let run = tmp.path().join("run");
+    let cfg = TrainConfig::new()
+        .with_epochs(8)
+        .with_batch_size(16)
+        .with_lr_start(0.05)
+        .with_lr_end(0.005)
+        .with_augment(AugmentConfig::none())
+        .with_val_fraction(0.25);
+    let opts = TrainOptions {
+        data: vec![data.clone()],
+        out: run.clone(),
+        backend: BackendKind::Flex,
+        progress: false,
+        stop_after: Some(6),
+    };
+    // Interrupted after 6 epochs ...
+    assert_eq!(train(&cfg, &opts).unwrap().log.epochs.len(), 6);
+    // ... a different configuration is refused rather than silently mixed in ...
+    let other = cfg.clone().with_seed(7);
+    let err = train(&other, &opts).err().expect("must refuse").to_string();
+    assert!(err.contains("seed"), "{err}");
+    // ... and rerunning the same command resumes: epochs 1-6 are not redone.
+    let opts = TrainOptions {
+        stop_after: None,
+        ..opts
+    };
+    let outcome = train(&cfg, &opts).unwrap();
+    let log = outcome.log;
+    assert_eq!(log.epochs.len(), 8);
+    assert_eq!(
+        log.epochs.iter().map(|e| e.epoch).collect::<Vec<_>>(),
+        (1..=8).collect::<Vec<_>>()
+    );
+    let first = log.epochs[0].train_loss;
+    let last = log.epochs.last().unwrap().train_loss;
+    assert!(last < 0.6 * first, "loss did not fall: {first} -> {last}");
+    for f in [
+        "best.bpk",
+        "last.bpk",
+        "last-optim.bpk",
+        "log.json",
+        "curves.png",
+        "model.json",
+        "run.json",
+    ] {
+        assert!(run.join(f).is_file(), "{f} missing");
+    }
+
+    // Held-out identities only.
+    let trained = load_trained(&run, BackendKind::Flex).unwrap();
+    let store = headpose_train::data::load(&[data], None, None, false).unwrap();
+    let val: Vec<usize> = (0..store.len())
+        .filter(|&i| {
+            outcome
+                .info
+                .val_identities
+                .contains(&store.meta[i].identity)
+        })
+        .collect();
+    let sub = headpose_train::data::CropStore {
+        roots: store.roots.clone(),
+        meta: val.iter().map(|&i| store.meta[i]).collect(),
+        wide: val
+            .iter()
+            .flat_map(|&i| store.wide[i * 6400..(i + 1) * 6400].to_vec())
+            .collect(),
+    };
+    let (report, _) = evaluate(&trained, &sub, false).unwrap();
+    let ours = report.metrics.pitch.mean + report.metrics.yaw.mean + report.metrics.roll.mean;
+    let b = &report.mean_pose_baseline;
+    let base = b.pitch.mean + b.yaw.mean + b.roll.mean;
+    assert!(
+        ours < 0.7 * base,
+        "held-out MAE sum {ours:.2} does not beat the mean pose {base:.2}"
+    );
+}
