@@ -10,7 +10,6 @@ use rayon::prelude::*;
 use crate::config::GenConfig;
 use crate::frame::{FrameSpec, Renderer};
 use crate::head::HeadSource;
-use crate::sensor::{SceneView, sense};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Stage {
@@ -62,14 +61,7 @@ pub fn measure(
                     if stage == Stage::Render {
                         return r.target.bounds().map_or(0, |b| b.0 as usize);
                     }
-                    let view = SceneView {
-                        target: &r.target,
-                        verts_cam: r.camera_vertices(),
-                        triangles: &source.triangles,
-                        materials: &source.materials,
-                        k: &cfg.intrinsics,
-                    };
-                    let (img, _) = sense(&cfg.sensor, &view, s.seed);
+                    let (img, _) = r.sense(source, &cfg.intrinsics, &cfg.sensor, s.seed);
                     if stage == Stage::RenderSensorPng {
                         img.to_png_bytes(PngSpeed::Fast).len()
                     } else {

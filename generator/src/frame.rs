@@ -3,7 +3,7 @@
 
 use glam::{DVec3, Vec3};
 use headpose_core::dataset::frame_file;
-use headpose_core::{Convention, DepthImage, EulerDeg, FrameLabel, HeadPose};
+use headpose_core::{Convention, DepthImage, EulerDeg, FrameLabel, HeadPose, Intrinsics};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -11,7 +11,7 @@ use crate::config::GenConfig;
 use crate::head::HeadSource;
 use crate::raster::{Culling, RasterStats, RenderTarget, rasterize};
 use crate::sample::frame_seed;
-use crate::sensor::{SceneView, sense};
+use crate::sensor::{SceneView, Sensor, sense};
 
 /// Everything random about a frame, drawn from its seed.
 #[derive(Debug, Clone, PartialEq)]
@@ -111,18 +111,58 @@ pub struct Frame {
     pub ideal: Option<Vec<f32>>,
 }
 
+impl Renderer {
+    /// Sense what was last rasterised.
+    pub fn sense(
+        &self,
+        source: &HeadSource,
+        k: &Intrinsics,
+        sensor: &Sensor,
+        seed: u64,
+    ) -> (DepthImage, serde_json::Value) {
+        let view = SceneView {
+            target: &self.target,
+            verts_cam: &self.cam,
+            triangles: &source.triangles,
+            materials: &source.materials,
+            k,
+        };
+        sense(sensor, &view, seed)
+    }
+}
+
+/// Render one head at a given pose: the building block of datasets, golden images and `predict`
+/// style checks. `seed` drives the sensor's randomness.
+pub fn render_pose(
+    source: &HeadSource,
+    identity: u32,
+    pose: &HeadPose,
+    k: &Intrinsics,
+    sensor: &Sensor,
+    seed: u64,
+) -> DepthImage {
+    let mut r = Renderer {
+        target: RenderTarget::new(k.width, k.height),
+        head: Vec::new(),
+        cam: Vec::new(),
+    };
+    source.vertices(identity, &[], &mut r.head);
+    pose_vertices(pose, &r.head, &mut r.cam);
+    rasterize(
+        &r.cam,
+        &source.triangles,
+        k,
+        Culling::BackFaces,
+        &mut r.target,
+    );
+    r.sense(source, k, sensor, seed).0
+}
+
 /// Render frame `id` of the dataset `cfg`.
 pub fn render_frame(cfg: &GenConfig, source: &HeadSource, id: u64, r: &mut Renderer) -> Frame {
     let spec = FrameSpec::draw(cfg, source, id);
     r.rasterize(cfg, source, &spec);
-    let view = SceneView {
-        target: &r.target,
-        verts_cam: &r.cam,
-        triangles: &source.triangles,
-        materials: &source.materials,
-        k: &cfg.intrinsics,
-    };
-    let (depth, sensor) = sense(&cfg.sensor, &view, spec.seed);
+    let (depth, sensor) = r.sense(source, &cfg.intrinsics, &cfg.sensor, spec.seed);
     let ideal = cfg.exr.then(|| r.target.depth_mm());
     let pose = spec.pose();
     let e = pose.euler();

@@ -8,6 +8,7 @@ pub mod head;
 pub mod ict;
 pub mod mesh;
 pub mod raster;
+pub mod report;
 pub mod sample;
 pub mod sensor;
 pub mod writer;

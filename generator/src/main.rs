@@ -34,6 +34,40 @@ struct Cli {
 enum Command {
     /// Measure generator throughput (frames/s) by stage, threads, triangles and resolution.
     Bench(BenchArgs),
+    /// Realism report: kinect.md Part 3 statistics of real (Biwi) and synthetic frames side by
+    /// side, with ratios and verdicts; writes realism.json and a montage with --out.
+    Stats(StatsArgs),
+    /// Write a false-colour montage PNG of the first frames of a dataset (holes in magenta).
+    Preview(PreviewArgs),
+}
+
+#[derive(Debug, Args)]
+struct StatsArgs {
+    /// Real frames: a Biwi folder (hpdb/, NN/ sequences, or frame_XXXXX_depth.bin files with
+    /// pose.txt or pose.bin), or a gen dataset.
+    #[arg(long)]
+    real: PathBuf,
+    /// Synthetic frames: a gen dataset folder.
+    #[arg(long)]
+    synthetic: PathBuf,
+    /// Folder for realism.json and montage.png.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// At most this many frames of each side.
+    #[arg(long, default_value_t = 500)]
+    limit: usize,
+}
+
+#[derive(Debug, Args)]
+struct PreviewArgs {
+    /// Dataset folder (gen output or Biwi frames).
+    dir: PathBuf,
+    /// Output PNG.
+    #[arg(long, default_value = "preview.png")]
+    out: PathBuf,
+    /// Number of frames.
+    #[arg(long, default_value_t = 12)]
+    count: usize,
 }
 
 #[derive(Debug, Args)]
@@ -138,6 +172,20 @@ fn run() -> Result<()> {
     let cli = Cli::parse();
     match cli.command {
         Some(Command::Bench(b)) => bench(b),
+        Some(Command::Stats(s)) => {
+            let report =
+                headgen::report::realism_report(&s.real, &s.synthetic, s.out.as_deref(), s.limit)?;
+            println!("{}", report.to_table());
+            if let Some(out) = &s.out {
+                println!("wrote {0}/realism.json and {0}/montage.png", out.display());
+            }
+            Ok(())
+        }
+        Some(Command::Preview(p)) => {
+            headgen::report::preview(&p.dir, p.count, &p.out)?;
+            println!("wrote {}", p.out.display());
+            Ok(())
+        }
         None => gen_dataset(cli.generate),
     }
 }

@@ -8,9 +8,8 @@
 
 use glam::Vec3;
 use headpose_core::{DepthImage, Intrinsics};
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
 use crate::mesh::Material;
@@ -238,6 +237,33 @@ const INVALID: f32 = f32::NEG_INFINITY;
 const PERSON: u8 = 1;
 const WALL: u8 = 0;
 
+/// A small, fast, portable generator (wyrand) for the per-pixel draws; ChaCha is kept for
+/// parameter draws. Its Gaussian is Irwin-Hall of four 16-bit uniforms (unit variance, tails cut
+/// at 3.46 sigma), which is plenty for sub-pixel jitter and noise that is blurred anyway.
+struct FastRng(u64);
+
+impl FastRng {
+    fn new(seed: u64) -> Self {
+        FastRng(seed)
+    }
+    #[inline]
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0xa076_1d64_78bd_642f);
+        let t = (self.0 as u128).wrapping_mul((self.0 ^ 0xe703_7ed1_a0b4_28db) as u128);
+        ((t >> 64) ^ t) as u64
+    }
+    #[inline]
+    fn uniform(&mut self) -> f32 {
+        (self.next() >> 40) as f32 * (1.0 / (1u64 << 24) as f32)
+    }
+    #[inline]
+    fn gauss(&mut self) -> f32 {
+        let v = self.next();
+        let s = (v & 0xffff) + ((v >> 16) & 0xffff) + ((v >> 32) & 0xffff) + (v >> 48);
+        (s as f32 * (1.0 / 65536.0) - 2.0) * 1.732_050_8
+    }
+}
+
 fn kinect_v1(view: &SceneView, p: &KinectV1, d: &KinectV1Drawn, seed: u64) -> DepthImage {
     let t = view.target;
     let (iw, ih) = (t.width as usize, t.height as usize);
@@ -245,10 +271,22 @@ fn kinect_v1(view: &SceneView, p: &KinectV1, d: &KinectV1Drawn, seed: u64) -> De
     let Some((bx0, by0, bx1, by1)) = t.bounds() else {
         return out;
     };
+    // Nearest surface, for the widest shadow the person can cast on the wall.
+    let mut z_near = f32::INFINITY;
+    for y in by0..=by1 {
+        for x in bx0..=bx1 {
+            let z = t.depth_at((y * t.width + x) as usize);
+            if z > 0.0 && z < z_near {
+                z_near = z;
+            }
+        }
+    }
     // Work on the person's bounds plus room for shadows and windows; the wall fills the rest of
     // the region so windows at the silhouette see a far surface, as the real sensor did.
     let fb = view.k.fx * d.baseline_mm;
-    let shadow_px = (fb * (1.0 / 450.0 - 1.0 / d.wall_mm)).ceil() as usize;
+    let shadow_px = (fb * (1.0 / z_near as f64 - 1.0 / d.wall_mm))
+        .ceil()
+        .max(0.0) as usize;
     let margin = p.window_px as usize + 2;
     let x0 = (bx0 as usize).saturating_sub(margin + shadow_px);
     let y0 = (by0 as usize).saturating_sub(margin);
@@ -261,66 +299,63 @@ fn kinect_v1(view: &SceneView, p: &KinectV1, d: &KinectV1Drawn, seed: u64) -> De
         h: y1 - y0 + 1,
     };
     let n = r.len();
+    let (fx, fy, cx, cy) = (
+        view.k.fx as f32,
+        view.k.fy as f32,
+        view.k.cx as f32,
+        view.k.cy as f32,
+    );
 
-    // Stage 0: depth, owner (person or wall) and incidence cosine per pixel.
+    // Stage 0: depth, owner (person or wall), incidence cosine and material per pixel; stage 1:
+    // projector shadow, by a right-to-left row scan (kinect.md 1.5). Stage 3: raw disparity.
     let mut z = vec![0f32; n];
     let mut owner = vec![WALL; n];
     let mut cos_t = vec![1f32; n];
     let mut mat = vec![Material::Other; n];
+    let mut kraw = vec![INVALID; n];
+    let wall_k = kinect_raw(d.wall_mm) as f32;
+    let fb32 = fb as f32;
     for y in 0..r.h {
-        for x in 0..r.w {
-            let gi = (y + r.y0) * iw + x + r.x0;
+        let gy = y + r.y0;
+        let mut m = f32::INFINITY;
+        for x in (0..r.w).rev() {
+            let gx = x + r.x0;
+            let gi = gy * iw + gx;
             let li = y * r.w + x;
             let tri = t.tri[gi];
-            if tri == NO_TRIANGLE {
-                z[li] = d.wall_mm as f32;
-                continue;
-            }
-            let zi = t.depth_at(gi);
+            let (zi, ki) = if tri == NO_TRIANGLE {
+                (d.wall_mm as f32, wall_k)
+            } else {
+                let zi = t.depth_at(gi);
+                owner[li] = PERSON;
+                let nrm = triangle_normal(view.verts_cam, &view.triangles[tri as usize]);
+                let ray = Vec3::new((gx as f32 - cx) / fx, (gy as f32 - cy) / fy, 1.0);
+                cos_t[li] = (-nrm.dot(ray) / ray.length()).clamp(0.0, 1.0);
+                mat[li] = view.materials[tri as usize];
+                (zi, (KINECT_DOFF as f32) - (KINECT_C as f32) / zi)
+            };
             z[li] = zi;
-            owner[li] = PERSON;
-            let tri_v = &view.triangles[tri as usize];
-            let nrm = triangle_normal(view.verts_cam, tri_v);
-            let ray = view
-                .k
-                .backproject((x + r.x0) as f64, (y + r.y0) as f64, 1.0)
-                .as_vec3()
-                .normalize();
-            cos_t[li] = (-nrm.dot(ray)).clamp(0.0, 1.0);
-            mat[li] = view.materials[tri as usize];
-        }
-    }
-
-    // Stage 1: projector shadow, row scan right to left (kinect.md 1.5).
-    let mut kraw = vec![INVALID; n];
-    for y in 0..r.h {
-        let mut m = f64::INFINITY;
-        for x in (0..r.w).rev() {
-            let li = y * r.w + x;
-            let xp = (x + r.x0) as f64 - fb / z[li] as f64;
-            if xp >= m {
-                continue; // shadowed: stays invalid
+            let xp = gx as f32 - fb32 / zi;
+            if xp < m {
+                m = xp;
+                kraw[li] = ki;
             }
-            m = xp;
-            kraw[li] = kinect_raw(z[li] as f64) as f32;
         }
     }
 
     // Stage 2: lateral jitter, nearest neighbour, or bilinear where all four taps agree within one
-    // raw step (never mixing depths across an edge).
-    let mut rng = ChaCha8Rng::seed_from_u64(stage_seed(seed, 2));
-    let mut jit = vec![INVALID; n];
-    let mut jowner = owner.clone();
-    let mut jcos = cos_t.clone();
-    let mut jmat = mat.clone();
+    // raw step (never mixing depths across an edge). Owner, angle and material follow the
+    // nearest tap.
+    let mut rng = FastRng::new(stage_seed(seed, 2));
+    let mut k = vec![INVALID; n];
+    let mut src = vec![0u32; n];
     let js = d.jitter_px as f32;
+    let (wmax, hmax) = ((r.w - 1) as f32, (r.h - 1) as f32);
     for y in 0..r.h {
         for x in 0..r.w {
-            let dx: f32 = StandardNormal.sample(&mut rng);
-            let dy: f32 = StandardNormal.sample(&mut rng);
-            let sx = (x as f32 + dx * js).clamp(0.0, (r.w - 1) as f32);
-            let sy = (y as f32 + dy * js).clamp(0.0, (r.h - 1) as f32);
-            let (fx0, fy0) = (sx.floor() as usize, sy.floor() as usize);
+            let sx = (x as f32 + rng.gauss() * js).clamp(0.0, wmax);
+            let sy = (y as f32 + rng.gauss() * js).clamp(0.0, hmax);
+            let (fx0, fy0) = (sx as usize, sy as usize);
             let (fx1, fy1) = ((fx0 + 1).min(r.w - 1), (fy0 + 1).min(r.h - 1));
             let taps = [
                 kraw[fy0 * r.w + fx0],
@@ -328,14 +363,12 @@ fn kinect_v1(view: &SceneView, p: &KinectV1, d: &KinectV1Drawn, seed: u64) -> De
                 kraw[fy1 * r.w + fx0],
                 kraw[fy1 * r.w + fx1],
             ];
-            let lo = taps.iter().copied().fold(f32::INFINITY, f32::min);
-            let hi = taps.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+            let lo = taps[0].min(taps[1]).min(taps[2].min(taps[3]));
+            let hi = taps[0].max(taps[1]).max(taps[2].max(taps[3]));
             let li = y * r.w + x;
-            let ni = (sy.round() as usize) * r.w + sx.round() as usize;
-            jowner[li] = owner[ni];
-            jcos[li] = cos_t[ni];
-            jmat[li] = mat[ni];
-            jit[li] = if lo > INVALID && hi - lo <= 1.0 {
+            let ni = (sy + 0.5) as usize * r.w + (sx + 0.5) as usize;
+            src[li] = ni as u32;
+            k[li] = if lo > INVALID && hi - lo <= 1.0 {
                 let (ax, ay) = (sx - fx0 as f32, sy - fy0 as f32);
                 let top = taps[0] + (taps[1] - taps[0]) * ax;
                 let bot = taps[2] + (taps[3] - taps[2]) * ax;
@@ -345,22 +378,26 @@ fn kinect_v1(view: &SceneView, p: &KinectV1, d: &KinectV1Drawn, seed: u64) -> De
             };
         }
     }
-    let (kraw, owner, cos_t, mat) = (jit, jowner, jcos, jmat);
+    let owner: Vec<u8> = src.iter().map(|&i| owner[i as usize]).collect();
+    let cos_t: Vec<f32> = src.iter().map(|&i| cos_t[i as usize]).collect();
+    let mat: Vec<Material> = src.iter().map(|&i| mat[i as usize]).collect();
+    let z: Vec<f32> = src.iter().map(|&i| z[i as usize]).collect();
+    drop(kraw);
 
-    // Stage 4: correlated disparity noise with the [NIL] angle term.
+    // Stage 4: correlated disparity noise with the [NIL] angle term, g = sigma(z, theta) / sigma(z, 0).
     let noise = correlated_noise(&r, d.noise_corr_px as f32, stage_seed(seed, 4));
-    let mut k = kraw;
+    let nk = d.noise_k as f32;
     for li in 0..n {
         if k[li] == INVALID {
             continue;
         }
-        let zm = z[li] as f64 / 1000.0;
-        let theta = (cos_t[li] as f64).acos().min(89f64.to_radians());
-        let base = 0.0012 + 0.0019 * (zm - 0.4).powi(2);
-        let angle =
-            0.0001 * theta * theta / (zm.sqrt() * (std::f64::consts::FRAC_PI_2 - theta).powi(2));
-        let g = ((base + angle) / base) as f32;
-        k[li] += d.noise_k as f32 * g * noise[li];
+        let mut g = 1.0;
+        if owner[li] == PERSON {
+            let zm = z[li] * 1e-3;
+            let base = 0.0012 + 0.0019 * (zm - 0.4) * (zm - 0.4);
+            g += angle_noise_term(cos_t[li]) / (zm.sqrt() * base);
+        }
+        k[li] += nk * g * noise[li];
     }
 
     // Stage 5: window validity (edge erosion): too many invalid pixels in the window, or the far
@@ -369,150 +406,160 @@ fn kinect_v1(view: &SceneView, p: &KinectV1, d: &KinectV1Drawn, seed: u64) -> De
     let win = p.window_px.max(1) as usize | 1;
     let invalid_share = box_share(&r, &valid, win);
     let kmax = window_max(&r, &k, win);
-    let mut k5 = k.clone();
+    let (share_lim, spread_lim) = (d.window_invalid_share as f32, d.window_spread_k as f32);
+    let mut dropped = vec![false; n];
     for li in 0..n {
-        if !valid[li] {
-            continue;
-        }
-        if invalid_share[li] > d.window_invalid_share as f32
-            || kmax[li] - k[li] > d.window_spread_k as f32
-        {
-            k5[li] = INVALID;
+        if valid[li] && (invalid_share[li] > share_lim || kmax[li] - k[li] > spread_lim) {
+            dropped[li] = true;
         }
     }
-    let mut k = k5;
 
-    // Stage 6: grazing-angle dropout, seeds dilated by one pixel.
-    let mut rng = ChaCha8Rng::seed_from_u64(stage_seed(seed, 6));
+    // Stage 6: grazing-angle dropout (a ramp in the incidence angle), seeds dilated by one pixel.
+    let mut rng = FastRng::new(stage_seed(seed, 6));
     let (a0, a1) = (
         d.angle_start_deg.to_radians() as f32,
         d.angle_end_deg.to_radians() as f32,
     );
-    let mut drop = vec![false; n];
+    let cos_a0 = a0.cos();
+    let mut seeds = Vec::new();
     for li in 0..n {
-        if owner[li] != PERSON || k[li] == INVALID {
+        if owner[li] != PERSON || !valid[li] || cos_t[li] >= cos_a0 {
             continue;
         }
-        let th = cos_t[li].acos();
-        let pr = ((th - a0) / (a1 - a0).max(1e-3)).clamp(0.0, 1.0);
-        if pr > 0.0 && rng.random::<f32>() < pr {
-            let (x, y) = (li % r.w, li / r.w);
-            for yy in y.saturating_sub(1)..=(y + 1).min(r.h - 1) {
-                for xx in x.saturating_sub(1)..=(x + 1).min(r.w - 1) {
-                    drop[yy * r.w + xx] = true;
-                }
+        let pr = ((cos_t[li].acos() - a0) / (a1 - a0).max(1e-3)).clamp(0.0, 1.0);
+        if rng.uniform() < pr {
+            seeds.push(li);
+        }
+    }
+    for li in seeds {
+        let (x, y) = (li % r.w, li / r.w);
+        for yy in y.saturating_sub(1)..=(y + 1).min(r.h - 1) {
+            for xx in x.saturating_sub(1)..=(x + 1).min(r.w - 1) {
+                dropped[yy * r.w + xx] = true;
             }
         }
     }
 
-    // Stage 7: material blob dropout.
-    let mut rng = ChaCha8Rng::seed_from_u64(stage_seed(seed, 7));
+    // Stage 7: material blob dropout: seeds by material, each grown to a random connected blob of
+    // lognormal size.
+    let mut rng = FastRng::new(stage_seed(seed, 7));
+    let thresholds = d.dropout.map(|v| v as f32);
     let mut stack = Vec::new();
     for li in 0..n {
         if owner[li] != PERSON {
             continue;
         }
         let pm = match mat[li] {
-            Material::Skin | Material::Cloth | Material::Other => d.dropout[0],
-            Material::Eye => d.dropout[1],
-            Material::Hair => d.dropout[2],
-            Material::Glasses => d.dropout[3],
+            Material::Skin | Material::Cloth | Material::Other => thresholds[0],
+            Material::Eye => thresholds[1],
+            Material::Hair => thresholds[2],
+            Material::Glasses => thresholds[3],
         };
-        if pm <= 0.0 || rng.random::<f64>() >= pm {
+        if pm <= 0.0 || rng.uniform() >= pm {
             continue;
         }
-        let g: f64 = StandardNormal.sample(&mut rng);
+        let g = rng.gauss() as f64;
         let size = (p.blob_median_px * (p.blob_log_sd * g).exp())
             .round()
             .clamp(1.0, p.blob_max_px as f64) as usize;
-        // Grow a random connected blob from the seed.
         stack.clear();
         stack.push(li);
         let mut grown = 0;
         while grown < size && !stack.is_empty() {
-            let pick = rng.random_range(0..stack.len());
+            let pick = (rng.next() % stack.len() as u64) as usize;
             let c = stack.swap_remove(pick);
-            if drop[c] && c != li {
+            if dropped[c] && c != li {
                 continue;
             }
-            drop[c] = true;
+            dropped[c] = true;
             grown += 1;
             let (x, y) = (c % r.w, c / r.w);
             if x > 0 {
-                stack.push(c - 1)
+                stack.push(c - 1);
             }
             if x + 1 < r.w {
-                stack.push(c + 1)
+                stack.push(c + 1);
             }
             if y > 0 {
-                stack.push(c - r.w)
+                stack.push(c - r.w);
             }
             if y + 1 < r.h {
-                stack.push(c + r.w)
+                stack.push(c + r.w);
             }
-        }
-    }
-    for li in 0..n {
-        if drop[li] {
-            k[li] = INVALID;
         }
     }
 
     // Stages 8-10: quantise on the table, range limit, background removal.
     for y in 0..r.h {
+        let row = (y + r.y0) * iw + r.x0;
         for x in 0..r.w {
             let li = y * r.w + x;
-            if owner[li] != PERSON || k[li] == INVALID || (z[li] as f64) < d.z_min_mm {
+            if owner[li] != PERSON || !valid[li] || dropped[li] || (z[li] as f64) < d.z_min_mm {
                 continue;
             }
             if let Some(zq) = kinect_table_depth(k[li].round() as i32) {
-                out.data[(y + r.y0) * iw + x + r.x0] = zq;
+                out.data[row + x] = zq;
             }
         }
     }
     out
 }
 
+/// The [NIL] grazing-angle term 1e-4 theta^2 / (pi/2 - theta)^2 (m, before the 1/sqrt(z)),
+/// from the incidence cosine, capped at 89 degrees.
+#[inline]
+fn angle_noise_term(cos_t: f32) -> f32 {
+    if cos_t > 0.995 {
+        return 0.0;
+    }
+    let th = cos_t.acos().min(89f32.to_radians());
+    let q = std::f32::consts::FRAC_PI_2 - th;
+    1e-4 * th * th / (q * q)
+}
+
 /// i.i.d. N(0, 1) blurred by a Gaussian of `sigma` px and rescaled back to unit variance.
 fn correlated_noise(r: &Region, sigma: f32, seed: u64) -> Vec<f32> {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut a: Vec<f32> = (0..r.len())
-        .map(|_| StandardNormal.sample(&mut rng))
-        .collect();
+    let mut rng = FastRng::new(seed);
+    let (w, h) = (r.w, r.h);
     if sigma <= 0.05 {
-        return a;
+        return (0..w * h).map(|_| rng.gauss()).collect();
     }
-    let rad = (3.0 * sigma).ceil() as isize;
-    let mut kern: Vec<f32> = (-rad..=rad)
-        .map(|i| (-(i * i) as f32 / (2.0 * sigma * sigma)).exp())
+    let rad = (3.0 * sigma).ceil() as usize;
+    let mut kern: Vec<f32> = (0..=2 * rad)
+        .map(|i| {
+            let d = i as f32 - rad as f32;
+            (-d * d / (2.0 * sigma * sigma)).exp()
+        })
         .collect();
     let s: f32 = kern.iter().sum();
     kern.iter_mut().for_each(|v| *v /= s);
     // Two passes of a unit-sum kernel shrink the variance by (sum k^2)^2.
     let gain = 1.0 / kern.iter().map(|v| v * v).sum::<f32>();
-    let mut b = vec![0f32; r.len()];
-    let (w, h) = (r.w as isize, r.h as isize);
-    for y in 0..h {
-        for x in 0..w {
-            let mut acc = 0.0;
-            for (j, kv) in kern.iter().enumerate() {
-                let xx = (x + j as isize - rad).clamp(0, w - 1);
-                acc += kv * a[(y * w + xx) as usize];
+    // White noise on a padded grid, so both passes run without bounds clamping.
+    let (pw, ph) = (w + 2 * rad, h + 2 * rad);
+    let a: Vec<f32> = (0..pw * ph).map(|_| rng.gauss()).collect();
+    let mut b = vec![0f32; w * ph];
+    for y in 0..ph {
+        let src = &a[y * pw..(y + 1) * pw];
+        let dst = &mut b[y * w..(y + 1) * w];
+        for (j, kv) in kern.iter().enumerate() {
+            for (o, s) in dst.iter_mut().zip(&src[j..j + w]) {
+                *o += kv * s;
             }
-            b[(y * w + x) as usize] = acc;
         }
     }
+    let mut out = vec![0f32; w * h];
     for y in 0..h {
-        for x in 0..w {
-            let mut acc = 0.0;
-            for (j, kv) in kern.iter().enumerate() {
-                let yy = (y + j as isize - rad).clamp(0, h - 1);
-                acc += kv * b[(yy * w + x) as usize];
+        let dst = &mut out[y * w..(y + 1) * w];
+        for (j, kv) in kern.iter().enumerate() {
+            let src = &b[(y + j) * w..(y + j + 1) * w];
+            for (o, s) in dst.iter_mut().zip(src) {
+                *o += kv * s;
             }
-            a[(y * w + x) as usize] = acc * gain;
         }
+        dst.iter_mut().for_each(|v| *v *= gain);
     }
-    a
+    out
 }
 
 /// Share of invalid pixels in the `win` x `win` window around each pixel (outside = invalid).
@@ -543,27 +590,30 @@ fn box_share(r: &Region, valid: &[bool], win: usize) -> Vec<f32> {
     out
 }
 
-/// Maximum over the `win` x `win` window (separable), ignoring invalid pixels.
+/// Maximum over the `win` x `win` window (separable), ignoring invalid pixels. Written as
+/// whole-row passes over a padded copy so the compiler vectorises them.
 fn window_max(r: &Region, v: &[f32], win: usize) -> Vec<f32> {
     let (w, h) = (r.w, r.h);
     let half = win / 2;
-    let mut tmp = vec![INVALID; w * h];
+    let pw = w + 2 * half;
+    let mut padded = vec![INVALID; pw];
+    let mut tmp = vec![INVALID; w * (h + 2 * half)];
     for y in 0..h {
-        let row = &v[y * w..(y + 1) * w];
-        for x in 0..w {
-            let (a, b) = (x.saturating_sub(half), (x + half + 1).min(w));
-            tmp[y * w + x] = row[a..b].iter().copied().fold(INVALID, f32::max);
+        padded[half..half + w].copy_from_slice(&v[y * w..(y + 1) * w]);
+        let dst = &mut tmp[(y + half) * w..(y + half + 1) * w];
+        for j in 0..win {
+            for (o, s) in dst.iter_mut().zip(&padded[j..j + w]) {
+                *o = o.max(*s);
+            }
         }
     }
     let mut out = vec![INVALID; w * h];
     for y in 0..h {
-        let (a, b) = (y.saturating_sub(half), (y + half + 1).min(h));
-        for x in 0..w {
-            let mut m = INVALID;
-            for yy in a..b {
-                m = m.max(tmp[yy * w + x]);
+        let dst = &mut out[y * w..(y + 1) * w];
+        for j in 0..win {
+            for (o, s) in dst.iter_mut().zip(&tmp[(y + j) * w..(y + j + 1) * w]) {
+                *o = o.max(*s);
             }
-            out[y * w + x] = m;
         }
     }
     out
