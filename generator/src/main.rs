@@ -219,8 +219,8 @@ fn build_config(
 ) -> Result<(GenConfig, HeadSource)> {
     let sensor = match (scene.clean, scene.sensor.as_str()) {
         (true, _) | (_, "clean") => Sensor::Clean,
-        (_, "kinect-v1") => Sensor::KinectV1(KinectV1::default()),
-        (_, "kinect-v1-random") => Sensor::KinectV1(KinectV1::randomised()),
+        (_, "kinect-v1") => Sensor::KinectV1(Box::default()),
+        (_, "kinect-v1-random") => Sensor::KinectV1(Box::new(KinectV1::randomised())),
         (_, other) => bail!("--sensor `{other}`: expected kinect-v1, kinect-v1-random or clean"),
     };
     let poses = PoseDistribution::named(&scene.poses, scene.pitch, scene.yaw, scene.roll)

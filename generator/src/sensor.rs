@@ -41,7 +41,7 @@ pub enum Sensor {
     /// The ideal render rounded to whole millimetres: no holes, no noise (for debugging).
     Clean,
     /// Kinect v1 structured light (Biwi's sensor).
-    KinectV1(KinectV1),
+    KinectV1(Box<KinectV1>),
 }
 
 impl Sensor {

@@ -41,7 +41,10 @@ pub fn fails(name: &str, args: &[&str]) -> String {
     let err = String::from_utf8_lossy(&out.stderr).into_owned();
     assert!(!out.status.success(), "{name} {args:?} should have failed");
     assert!(!err.contains("panicked"), "{name} {args:?} panicked: {err}");
-    assert!(err.to_lowercase().contains("error"), "{name} {args:?}: no error message: {err}");
+    assert!(
+        err.to_lowercase().contains("error"),
+        "{name} {args:?}: no error message: {err}"
+    );
     err
 }
 

@@ -29,7 +29,11 @@ fn snapshot(dir: &Path) -> (BTreeMap<String, Vec<u8>>, Vec<String>) {
         }
     }
     let ds = Dataset::open(dir).unwrap();
-    let labels = ds.labels.iter().map(|l| serde_json::to_string(l).unwrap()).collect();
+    let labels = ds
+        .labels
+        .iter()
+        .map(|l| serde_json::to_string(l).unwrap())
+        .collect();
     (files, labels)
 }
 
@@ -37,8 +41,23 @@ fn snapshot(dir: &Path) -> (BTreeMap<String, Vec<u8>>, Vec<String>) {
 fn gen_writes_a_labelled_dataset() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("data");
-    let stdout = ok("gen", &["--count", "12", "--out", s(&out), "--seed", "7", "--quiet", "--exr"]);
-    assert!(stdout.contains("frames/s") && stdout.contains("on disk"), "{stdout}");
+    let stdout = ok(
+        "gen",
+        &[
+            "--count",
+            "12",
+            "--out",
+            s(&out),
+            "--seed",
+            "7",
+            "--quiet",
+            "--exr",
+        ],
+    );
+    assert!(
+        stdout.contains("frames/s") && stdout.contains("on disk"),
+        "{stdout}"
+    );
     let ds = Dataset::open(&out).unwrap();
     assert_eq!(ds.len(), 12);
     let cfg = ds.config.as_ref().expect("config.json");
@@ -49,10 +68,17 @@ fn gen_writes_a_labelled_dataset() {
         let img = ds.load_depth(l).unwrap();
         assert_eq!((img.width, img.height), (640, 480));
         let valid: Vec<u16> = img.data.iter().copied().filter(|&d| d > 0).collect();
-        assert!(valid.len() > 3000, "frame {i}: {} valid pixels", valid.len());
+        assert!(
+            valid.len() > 3000,
+            "frame {i}: {} valid pixels",
+            valid.len()
+        );
         // Kinect v1 output: every value on the OpenNI table, near the labelled distance.
         for &d in &valid {
-            assert!(headpose_realism::stats::on_openni_table(d), "off-table depth {d}");
+            assert!(
+                headpose_realism::stats::on_openni_table(d),
+                "off-table depth {d}"
+            );
         }
         let z = l.center_mm[2];
         let median = {
@@ -60,10 +86,17 @@ fn gen_writes_a_labelled_dataset() {
             v.sort_unstable();
             v[v.len() / 2] as f64
         };
-        assert!((median - z).abs() < 200.0, "frame {i}: median depth {median}, centre z {z}");
+        assert!(
+            (median - z).abs() < 200.0,
+            "frame {i}: median depth {median}, centre z {z}"
+        );
         // Angles and matrix agree; ranges are the defaults.
         let e = l.euler_project();
-        assert!((e.pitch - l.pitch).abs() < 1e-6 && (e.yaw - l.yaw).abs() < 1e-6 && (e.roll - l.roll).abs() < 1e-6);
+        assert!(
+            (e.pitch - l.pitch).abs() < 1e-6
+                && (e.yaw - l.yaw).abs() < 1e-6
+                && (e.roll - l.roll).abs() < 1e-6
+        );
         assert!(l.pitch.abs() <= 60.0 && l.yaw.abs() <= 75.0 && l.roll.abs() <= 50.0);
         let uv = l.intrinsics.project(l.pose().center).unwrap();
         assert!((uv.x - l.center_px[0]).abs() < 1e-6 && (uv.y - l.center_px[1]).abs() < 1e-6);
@@ -79,10 +112,49 @@ fn same_seed_same_bytes_whatever_the_threads_and_shards() {
     let a = tmp.path().join("a");
     let b = tmp.path().join("b");
     let c = tmp.path().join("c");
-    ok("gen", &["--count", "10", "--out", s(&a), "--seed", "3", "--threads", "1", "-q"]);
-    ok("gen", &["--count", "10", "--out", s(&b), "--seed", "3", "--threads", "2", "-q"]);
+    ok(
+        "gen",
+        &[
+            "--count",
+            "10",
+            "--out",
+            s(&a),
+            "--seed",
+            "3",
+            "--threads",
+            "1",
+            "-q",
+        ],
+    );
+    ok(
+        "gen",
+        &[
+            "--count",
+            "10",
+            "--out",
+            s(&b),
+            "--seed",
+            "3",
+            "--threads",
+            "2",
+            "-q",
+        ],
+    );
     for shard in ["0/3", "2/3", "1/3"] {
-        ok("gen", &["--count", "10", "--out", s(&c), "--seed", "3", "--shard", shard, "-q"]);
+        ok(
+            "gen",
+            &[
+                "--count",
+                "10",
+                "--out",
+                s(&c),
+                "--seed",
+                "3",
+                "--shard",
+                shard,
+                "-q",
+            ],
+        );
     }
     let (fa, la) = snapshot(&a);
     let (fb, lb) = snapshot(&b);
@@ -93,7 +165,10 @@ fn same_seed_same_bytes_whatever_the_threads_and_shards() {
     assert!(c.join("labels-00001-of-00003.jsonl").is_file());
     // Another seed gives other frames.
     let d = tmp.path().join("d");
-    ok("gen", &["--count", "10", "--out", s(&d), "--seed", "4", "-q"]);
+    ok(
+        "gen",
+        &["--count", "10", "--out", s(&d), "--seed", "4", "-q"],
+    );
     assert_ne!(snapshot(&d).0, fa);
 }
 
@@ -118,9 +193,15 @@ fn interrupted_runs_resume_and_extend_without_duplicates() {
     assert_eq!(ff, fp, "frames after resume");
     // Re-running a complete dataset writes nothing new.
     let again = ok("gen", &["--count", "9", "--out", s(&part), "-q", "--clean"]);
-    assert!(again.starts_with("resumed: 9") && again.contains("\n0 frames"), "{again}");
+    assert!(
+        again.starts_with("resumed: 9") && again.contains("\n0 frames"),
+        "{again}"
+    );
     // Different settings into the same folder are refused.
-    let err = fails("gen", &["--count", "9", "--out", s(&part), "-q", "--seed", "99"]);
+    let err = fails(
+        "gen",
+        &["--count", "9", "--out", s(&part), "-q", "--seed", "99"],
+    );
     assert!(err.contains("different settings"), "{err}");
 }
 
@@ -128,7 +209,23 @@ fn interrupted_runs_resume_and_extend_without_duplicates() {
 fn clean_mode_has_no_holes_inside_the_head() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("clean");
-    ok("gen", &["--count", "3", "--out", s(&out), "-q", "--clean", "--pitch", "0", "--yaw", "0", "--roll", "0"]);
+    ok(
+        "gen",
+        &[
+            "--count",
+            "3",
+            "--out",
+            s(&out),
+            "-q",
+            "--clean",
+            "--pitch",
+            "0",
+            "--yaw",
+            "0",
+            "--roll",
+            "0",
+        ],
+    );
     let ds = Dataset::open(&out).unwrap();
     for l in &ds.labels {
         let img: DepthImage = ds.load_depth(l).unwrap();
@@ -152,7 +249,13 @@ fn bad_input_fails_clearly() {
     assert!(fails("gen", &["--count", "3"]).contains("--out"));
     fails("gen", &["--count", "3", "--out", o, "--bogus"]);
     fails("gen", &["--count", "many", "--out", o]);
-    assert!(fails("gen", &["--count", "3", "--out", o, "--meshes", "/nonexistent/heads"]).contains("/nonexistent/heads"));
+    assert!(
+        fails(
+            "gen",
+            &["--count", "3", "--out", o, "--meshes", "/nonexistent/heads"]
+        )
+        .contains("/nonexistent/heads")
+    );
     assert!(fails("gen", &["--count", "3", "--out", o, "--camera", "webcam"]).contains("webcam"));
     assert!(fails("gen", &["--count", "3", "--out", o, "--shard", "3/3"]).contains("shard"));
     assert!(fails("gen", &["--count", "3", "--out", o, "--yaw", "10..-10"]).contains("empty"));
@@ -162,12 +265,20 @@ fn bad_input_fails_clearly() {
     std::fs::write(&file, "x").unwrap();
     let bad = file.join("sub");
     let err = fails("gen", &["--count", "3", "--out", s(&bad)]);
-    assert!(err.contains("file/sub") || err.contains("Not a directory"), "{err}");
+    assert!(
+        err.contains("file/sub") || err.contains("Not a directory"),
+        "{err}"
+    );
     // A malformed mesh file.
     let mesh = tmp.path().join("broken.obj");
     std::fs::write(&mesh, "v 0 0 0\nf 1 2 3\n").unwrap();
-    assert!(fails("gen", &["--count", "3", "--out", o, "--meshes", s(&mesh)]).contains("broken.obj"));
-    assert!(!out.join("labels.jsonl").exists(), "a failed run must not leave a dataset behind");
+    assert!(
+        fails("gen", &["--count", "3", "--out", o, "--meshes", s(&mesh)]).contains("broken.obj")
+    );
+    assert!(
+        !out.join("labels.jsonl").exists(),
+        "a failed run must not leave a dataset behind"
+    );
 }
 
 #[test]
@@ -182,12 +293,32 @@ fn gen_renders_a_user_obj_mesh() {
         let z = if i & 4 == 0 { -10.0 } else { 10.0 };
         obj.push_str(&format!("v {x} {y} {z}\n"));
     }
-    for q in [[1, 3, 4, 2], [5, 6, 8, 7], [1, 2, 6, 5], [3, 7, 8, 4], [1, 5, 7, 3], [2, 4, 8, 6]] {
+    for q in [
+        [1, 3, 4, 2],
+        [5, 6, 8, 7],
+        [1, 2, 6, 5],
+        [3, 7, 8, 4],
+        [1, 5, 7, 3],
+        [2, 4, 8, 6],
+    ] {
         obj.push_str(&format!("f {} {} {} {}\n", q[0], q[1], q[2], q[3]));
     }
     std::fs::write(&mesh, obj).unwrap();
     let out = tmp.path().join("boxes");
-    ok("gen", &["--count", "2", "--out", s(&out), "-q", "--clean", "--meshes", s(&mesh), "--two-sided"]);
+    ok(
+        "gen",
+        &[
+            "--count",
+            "2",
+            "--out",
+            s(&out),
+            "-q",
+            "--clean",
+            "--meshes",
+            s(&mesh),
+            "--two-sided",
+        ],
+    );
     let ds = Dataset::open(&out).unwrap();
     assert_eq!(ds.labels[0].mesh, "box.obj");
     assert!(ds.load_depth(&ds.labels[0]).unwrap().valid_count() > 1000);
@@ -202,7 +333,20 @@ fn ict_facekit_heads_render_when_shared_meshes_exist() {
     let meshes = shared.join("meshes/ict-facekit");
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("ict");
-    ok("gen", &["--count", "4", "--out", s(&out), "-q", "--meshes", s(&meshes), "--identities", "10..14"]);
+    ok(
+        "gen",
+        &[
+            "--count",
+            "4",
+            "--out",
+            s(&out),
+            "-q",
+            "--meshes",
+            s(&meshes),
+            "--identities",
+            "10..14",
+        ],
+    );
     let ds = Dataset::open(&out).unwrap();
     for l in &ds.labels {
         assert!(l.mesh.starts_with("ict:") && (10..14).contains(&l.identity));
