@@ -59,6 +59,8 @@ pub struct IctModel {
     pub identities: Vec<Vec<Vec3>>,
     /// Expression offsets `E_j - N`, sparse (most expressions move few vertices).
     pub expressions: Vec<(String, SparseDelta)>,
+    /// Original (file) vertex index of each kept vertex, for landmarks such as the nose tip.
+    pub source_index: Vec<u32>,
 }
 
 impl IctModel {
@@ -180,7 +182,13 @@ impl IctModel {
             neutral,
             identities,
             expressions,
+            source_index: kept_src,
         })
+    }
+
+    /// Kept-vertex index of an original vertex index (e.g. landmark 30, the nose tip, 4857).
+    pub fn kept_vertex(&self, original: u32) -> Option<usize> {
+        self.source_index.iter().position(|&v| v == original)
     }
 
     /// A new person: `N + sum_i w_i (I_i - N)`, `w_i ~ N(0, scale^2)` clamped to +-3.

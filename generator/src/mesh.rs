@@ -311,6 +311,49 @@ mod tests {
     }
 
     #[test]
+    fn gltf_with_external_buffer_and_node_transform() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut bin = Vec::new();
+        for v in [[0.0f32, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]] {
+            for c in v {
+                bin.extend_from_slice(&c.to_le_bytes());
+            }
+        }
+        for i in [0u16, 1, 2, 0] {
+            bin.extend_from_slice(&i.to_le_bytes());
+        }
+        std::fs::write(dir.path().join("tri.bin"), &bin).unwrap();
+        let gltf = r#"{
+          "asset": {"version": "2.0"},
+          "scene": 0, "scenes": [{"nodes": [0]}],
+          "nodes": [{"mesh": 0, "translation": [0, 0, 2]}],
+          "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "indices": 1, "material": 0}]}],
+          "materials": [{"name": "M_Hair"}],
+          "buffers": [{"uri": "tri.bin", "byteLength": 44}],
+          "bufferViews": [
+            {"buffer": 0, "byteOffset": 0, "byteLength": 36},
+            {"buffer": 0, "byteOffset": 36, "byteLength": 6}
+          ],
+          "accessors": [
+            {"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3",
+             "min": [0, 0, 0], "max": [1, 1, 0]},
+            {"bufferView": 1, "componentType": 5123, "count": 3, "type": "SCALAR"}
+          ]
+        }"#;
+        let p = dir.path().join("tri.gltf");
+        std::fs::write(&p, gltf).unwrap();
+        let frame = MeshFrame {
+            mm_per_unit: 10.0,
+            origin: Some([0.0, 0.0, 0.0]),
+        };
+        let m = Mesh::load(&p, frame).unwrap();
+        assert_eq!(m.triangles, vec![[0, 1, 2]]);
+        assert_eq!(m.materials, vec![Material::Hair]);
+        // The node's translation (z + 2 units) is applied, then the head-frame flip of z.
+        assert_eq!(m.positions[1], Vec3::new(10.0, 0.0, -20.0));
+    }
+
+    #[test]
     fn bad_files_give_clear_errors() {
         let dir = tempfile::tempdir().unwrap();
         let missing = Mesh::load(&dir.path().join("nope.obj"), MeshFrame::default()).unwrap_err();
