@@ -27,15 +27,41 @@ fn main() -> anyhow::Result<()> {
         .and_then(|s| s.parse().ok())
         .unwrap_or(20);
     let device = backend.device()?;
-    let cfg = HeadPoseNetConfig::new();
+    // BENCH_NATIVE_TANH=1: burn's tanh instead of 1 - 2 / (exp(2x) + 1).
+    let cfg = HeadPoseNetConfig::new().with_exp_tanh(std::env::var("BENCH_NATIVE_TANH").is_err());
     let net = cfg.init(&device);
     println!(
-        "backend {}, threads {}, {} multiply-adds a frame",
+        "backend {}, threads {}, exp_tanh {}, {} multiply-adds a frame",
         backend.name(),
         rayon::current_num_threads(),
+        cfg.exp_tanh,
         cfg.multiply_adds()
     );
     let sync = |t: Tensor<2>| t.into_data();
+
+    if std::env::var("BENCH_ACT").is_ok() {
+        let a = Tensor::<4>::random([64, 30, 30, 30], Distribution::Normal(0.0, 1.0), &device);
+        let time = |name: &str, f: &dyn Fn(Tensor<4>) -> Tensor<4>| {
+            let _ = f(a.clone()).into_data();
+            let mut t = Vec::new();
+            for _ in 0..reps {
+                let t0 = Instant::now();
+                let _ = f(a.clone()).into_data();
+                t.push(t0.elapsed().as_secs_f64());
+            }
+            println!("{name}: {:.2} ms for 1.73 M elements", median(t) * 1e3);
+        };
+        time("identity (copy out)", &|x| x);
+        time("tanh", &|x| x.tanh());
+        time("exp", &|x| x.exp());
+        time("sigmoid", &|x| burn::tensor::activation::sigmoid(x));
+        time("1-2/(exp(2x)+1)", &|x| {
+            (x.mul_scalar(2.0).exp().add_scalar(1.0))
+                .recip()
+                .mul_scalar(-2.0)
+                .add_scalar(1.0)
+        });
+    }
 
     // Inference, batch 1.
     let x1 = Tensor::<4>::random([1, 1, 64, 64], Distribution::Normal(0.0, 1.0), &device);

@@ -476,8 +476,8 @@ mod tests {
             for _ in 0..2 {
                 let pairs = s.epoch(&mut rng);
                 for &(i, j) in &pairs {
-                    for k in 0..3 {
-                        prop_assert!((angles[i][k] - angles[j][k]).abs() >= min);
+                    for (a, b) in angles[i].iter().zip(&angles[j]) {
+                        prop_assert!((a - b).abs() >= min);
                     }
                 }
                 // Every frame that has some partner is paired once per epoch, as the anchor.

@@ -45,6 +45,10 @@ pub struct HeadPoseNetConfig {
     /// Degrees that map to an output of 1 (pitch, yaw and roll alike).
     #[config(default = 90.0)]
     pub angle_scale_deg: f64,
+    /// Compute tanh as `1 - 2 / (exp(2x) + 1)` (the same function): flex's own tanh is about
+    /// 5x slower than its exp (measured, see the README).
+    #[config(default = true)]
+    pub exp_tanh: bool,
 }
 
 impl HeadPoseNetConfig {
@@ -93,6 +97,7 @@ impl HeadPoseNetConfig {
             pool: MaxPool2dConfig::new([2, 2]).init(),
             fc1: LinearConfig::new(self.features, self.hidden).init(device),
             fc2: LinearConfig::new(self.hidden, 3).init(device),
+            exp_tanh: self.exp_tanh,
         }
     }
 }
@@ -108,6 +113,23 @@ pub struct HeadPoseNet {
     pub pool: MaxPool2d,
     pub fc1: Linear,
     pub fc2: Linear,
+    /// See [`HeadPoseNetConfig::exp_tanh`] (a constant, not a parameter).
+    pub exp_tanh: bool,
+}
+
+/// tanh, either burn's or as `1 - 2 / (exp(2x) + 1)` (exact at both ends: exp overflows to
+/// infinity for large x, giving 1, and underflows to 0 for very negative x, giving -1).
+fn act<const D: usize>(x: Tensor<D>, exp_tanh: bool) -> Tensor<D> {
+    if exp_tanh {
+        x.mul_scalar(2.0)
+            .exp()
+            .add_scalar(1.0)
+            .recip()
+            .mul_scalar(-2.0)
+            .add_scalar(1.0)
+    } else {
+        x.tanh()
+    }
 }
 
 impl HeadPoseNet {
@@ -122,24 +144,25 @@ impl HeadPoseNet {
         x: Tensor<4>,
         trace: &mut dyn FnMut(&str, Vec<usize>),
     ) -> Tensor<2> {
+        let e = self.exp_tanh;
         let x = self.conv1.forward(x);
         trace("conv1", x.dims().to_vec());
-        let x = self.pool.forward(x).tanh();
+        let x = act(self.pool.forward(x), e);
         trace("pool1", x.dims().to_vec());
         let x = self.conv2.forward(x);
         trace("conv2", x.dims().to_vec());
-        let x = self.pool.forward(x).tanh();
+        let x = act(self.pool.forward(x), e);
         trace("pool2", x.dims().to_vec());
         let x = self.conv3.forward(x);
         trace("conv3", x.dims().to_vec());
-        let x = self.pool.forward(x).tanh();
+        let x = act(self.pool.forward(x), e);
         trace("pool3", x.dims().to_vec());
-        let x = self.conv4.forward(x).tanh();
+        let x = act(self.conv4.forward(x), e);
         trace("conv4", x.dims().to_vec());
-        let x = self.conv5.forward(x).tanh();
+        let x = act(self.conv5.forward(x), e);
         trace("conv5", x.dims().to_vec());
         let x: Tensor<2> = x.flatten(1, 3);
-        let x = self.fc1.forward(x).tanh();
+        let x = act(self.fc1.forward(x), e);
         trace("fc1", x.dims().to_vec());
         let x = self.fc2.forward(x);
         trace("fc2", x.dims().to_vec());
@@ -182,6 +205,22 @@ mod tests {
     }
 
     #[test]
+    fn exp_tanh_is_tanh() {
+        let device = Device::flex();
+        let xs: Vec<f32> = vec![
+            -1e4, -30.0, -3.0, -0.5, -1e-4, 0.0, 1e-4, 0.7, 4.0, 40.0, 1e4,
+        ];
+        let x = Tensor::<1>::from_data(
+            burn::tensor::TensorData::new(xs.clone(), [xs.len()]),
+            &device,
+        );
+        let y = act(x, true).into_data().try_to_vec::<f32>().unwrap();
+        for (a, b) in xs.iter().zip(&y) {
+            assert!((a.tanh() - b).abs() < 1e-6, "{a}: {b}");
+        }
+    }
+
+    #[test]
     fn config_and_weights_round_trip() {
         let dir = tempfile::tempdir().unwrap();
         let cfg = HeadPoseNetConfig::new().with_angle_scale_deg(60.0);
@@ -196,7 +235,11 @@ mod tests {
             burn::tensor::Distribution::Normal(0.0, 1.0),
             &device,
         );
-        let y = net.forward(x.clone()).into_data().try_to_vec::<f32>().unwrap();
+        let y = net
+            .forward(x.clone())
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
         net.save_file(dir.path().join("w.bpk")).unwrap();
         let fresh = back
             .init(&device)

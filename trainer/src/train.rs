@@ -16,6 +16,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use burn::config::Config;
+use burn::grad_clipping::GradientClippingConfig;
 use burn::module::Module;
 use burn::optim::decay::WeightDecayConfig;
 use burn::optim::momentum::MomentumConfig;
@@ -86,6 +87,10 @@ pub struct TrainConfig {
     pub min_pair_diff_deg: f64,
     #[config(default = "LossReduction::Mean")]
     pub loss_reduction: LossReduction,
+    /// Clip each parameter tensor's gradient to this L2 norm (burn's `GradientClipping::Norm`);
+    /// `None` = no clipping. At lr 0.1 the Siamese loss diverges without it (measured).
+    #[config(default = "Some(1.0)")]
+    pub grad_clip_norm: Option<f64>,
     /// Share of identities held out for validation.
     #[config(default = 0.15)]
     pub val_fraction: f64,
@@ -411,7 +416,11 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
                 .with_dampening(cfg.dampening)
                 .with_nesterov(false),
         ))
-        .with_weight_decay(Some(WeightDecayConfig::new(cfg.weight_decay as f32)));
+        .with_weight_decay(Some(WeightDecayConfig::new(cfg.weight_decay as f32)))
+        .with_gradient_clipping(
+            cfg.grad_clip_norm
+                .map(|n| GradientClippingConfig::Norm(n as f32)),
+        );
     let mut optim = sgd.init();
     let start_epoch = log.epochs.len();
     if start_epoch > 0 {
@@ -514,7 +523,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
             if !per_sample.is_finite() {
                 bail!(
                     "the loss diverged (non-finite) at epoch {} step {b}, lr {lr:.4}: lower \
-                     --lr-start, or use --loss-reduction mean",
+                     --lr-start, use --loss-reduction mean, or clip gradients (--grad-clip)",
                     epoch + 1
                 );
             }

@@ -40,7 +40,7 @@ struct Args {
     /// Camera: kinect-v1 (default), ict3dhp, kinect-v2 or custom:fx,fy,cx,cy,width,height.
     #[arg(long, default_value = "kinect-v1")]
     camera: String,
-    /// Overlay PNG to write (default: FILE.pose.png beside the depth file).
+    /// Overlay PNG to write (default: <depth file stem>.pose.png in the current folder).
     #[arg(long, value_name = "FILE.png")]
     overlay: Option<PathBuf>,
     /// Print the result as JSON.
@@ -125,10 +125,13 @@ fn run(a: Args) -> Result<()> {
     let s = trained.config.angle_scale_deg;
     let e = EulerDeg::new(y[0] as f64 * s, y[1] as f64 * s, y[2] as f64 * s);
 
-    let overlay = a
-        .overlay
-        .clone()
-        .unwrap_or_else(|| a.depth.with_extension("pose.png"));
+    let overlay = a.overlay.clone().unwrap_or_else(|| {
+        let stem = a.depth.file_stem().map(|s| s.to_string_lossy().to_string());
+        PathBuf::from(format!(
+            "{}.pose.png",
+            stem.unwrap_or_else(|| "frame".into())
+        ))
+    });
     draw_overlay(
         &depth,
         &k,

@@ -53,6 +53,9 @@ struct Args {
     /// `sum` is the paper's loss; `mean` divides by the batch size (the sum diverges at lr 0.1).
     #[arg(long, value_enum, default_value_t = LossReduction::Mean)]
     loss_reduction: LossReduction,
+    /// Clip each parameter's gradient to this L2 norm (0 = no clipping).
+    #[arg(long, default_value_t = 1.0)]
+    grad_clip: f64,
     /// Siamese pairs need all three angles at least this far apart, degrees.
     #[arg(long, default_value_t = 30.0)]
     min_pair_diff: f64,
@@ -112,6 +115,7 @@ fn run(a: Args) -> Result<()> {
         .with_min_pair_diff_deg(a.min_pair_diff)
         .with_val_fraction(a.val_fraction)
         .with_seed(a.seed)
+        .with_grad_clip_norm((a.grad_clip > 0.0).then_some(a.grad_clip))
         .with_max_frames(a.max_frames);
     let opts = TrainOptions {
         data: a.data,
