@@ -35,9 +35,10 @@ pub struct ExpressionSampling {
 
 impl Default for ExpressionSampling {
     fn default() -> Self {
+        // Mostly near-neutral faces, as Biwi's subjects (wide-open mouths are rare there).
         ExpressionSampling {
-            count: 3,
-            max_weight: 0.8,
+            count: 2,
+            max_weight: 0.5,
         }
     }
 }

@@ -10,5 +10,6 @@ pub mod mesh;
 pub mod raster;
 pub mod report;
 pub mod sample;
+pub mod scene;
 pub mod sensor;
 pub mod writer;

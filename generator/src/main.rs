@@ -85,6 +85,11 @@ struct SceneArgs {
     /// Shorthand for --sensor clean: the ideal depth, no sensor effects.
     #[arg(long)]
     clean: bool,
+    /// Override a Kinect parameter, NAME=VALUE or NAME=MIN..MAX (repeatable), e.g.
+    /// --sensor-set noise_k=0.4 --sensor-set dropout_eye=0..0.1. Names are the fields of
+    /// `sensor` in config.json.
+    #[arg(long = "sensor-set", value_name = "NAME=VALUE")]
+    sensor_set: Vec<String>,
     /// Identity numbers to draw from, START..END (END exclusive). Identity N is the same person
     /// in every dataset, so disjoint ranges give disjoint people (e.g. 1000..1100 for a test set).
     #[arg(long, default_value = "0..100")]
@@ -93,7 +98,7 @@ struct SceneArgs {
     #[arg(long, default_value_t = 1.0)]
     identity_scale: f32,
     /// Expressions mixed per frame (ICT only; 0 = neutral).
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, default_value_t = 2)]
     expressions: usize,
     /// Pose distribution: uniform (within the ranges) or biwi (truncated normal, mostly frontal).
     #[arg(long, default_value = "uniform")]
@@ -217,12 +222,20 @@ fn build_config(
     seed: u64,
     exr: bool,
 ) -> Result<(GenConfig, HeadSource)> {
-    let sensor = match (scene.clean, scene.sensor.as_str()) {
+    let mut sensor = match (scene.clean, scene.sensor.as_str()) {
         (true, _) | (_, "clean") => Sensor::Clean,
         (_, "kinect-v1") => Sensor::KinectV1(Box::default()),
         (_, "kinect-v1-random") => Sensor::KinectV1(Box::new(KinectV1::randomised())),
         (_, other) => bail!("--sensor `{other}`: expected kinect-v1, kinect-v1-random or clean"),
     };
+    if let Sensor::KinectV1(p) = &mut sensor {
+        for kv in &scene.sensor_set {
+            p.set(kv)
+                .map_err(|e| anyhow::anyhow!("--sensor-set `{kv}`: {e}"))?;
+        }
+    } else if !scene.sensor_set.is_empty() {
+        bail!("--sensor-set needs a Kinect sensor model, not --clean");
+    }
     let poses = PoseDistribution::named(&scene.poses, scene.pitch, scene.yaw, scene.roll)
         .with_context(|| format!("--poses `{}`: expected uniform or biwi", scene.poses))?;
     if scene.distance.min < 300.0 {

@@ -87,21 +87,26 @@ pub struct KinectV1 {
     pub wall_mm: Range,
 }
 
+/// Defaults: kinect.md Part 2, with five values refitted here against the three Biwi fixture
+/// frames (`gen stats`, ICT heads at matched pose and distance): disparity noise 0.35 (0.5 gave a
+/// neighbour-equality rate of 0.53 against the real 0.65), window invalid-share limit 0.5 and
+/// spread 16 raw (the 17 % / 8 limits eroded 4 px around every hole and step), grazing dropout
+/// from 78 to 89 degrees and eye seeds 0.02 (the face is almost hole-free in real frames).
 impl Default for KinectV1 {
     fn default() -> Self {
         let v = |x: f64| Range::new(x, x);
         KinectV1 {
             baseline_mm: v(75.0),
             jitter_px: v(0.5),
-            noise_k: v(0.5),
+            noise_k: v(0.35),
             noise_corr_px: v(1.5),
             window_px: 9,
-            window_invalid_share: v(1.0 - 1.0 / 1.2),
-            window_spread_k: v(8.0),
-            angle_start_deg: v(65.0),
-            angle_end_deg: v(85.0),
+            window_invalid_share: v(0.5),
+            window_spread_k: v(16.0),
+            angle_start_deg: v(78.0),
+            angle_end_deg: v(89.0),
             dropout_hair: v(0.01),
-            dropout_eye: v(0.05),
+            dropout_eye: v(0.02),
             dropout_glasses: v(0.6),
             dropout_skin: v(0.0005),
             blob_median_px: 3.0,
@@ -132,6 +137,31 @@ impl KinectV1 {
             z_min_mm: Range::new(450.0, 550.0),
             ..KinectV1::default()
         }
+    }
+
+    /// Set one parameter from `name=value` or `name=min..max` (the config.json field names).
+    pub fn set(&mut self, assignment: &str) -> Result<(), String> {
+        let (name, value) = assignment
+            .split_once('=')
+            .ok_or_else(|| "expected NAME=VALUE".to_string())?;
+        let mut json = serde_json::to_value(&*self).expect("parameters serialise");
+        let obj = json.as_object_mut().expect("a struct");
+        let names: Vec<String> = obj.keys().cloned().collect();
+        let slot = obj
+            .get_mut(name.trim())
+            .ok_or_else(|| format!("unknown parameter `{name}`; known: {}", names.join(", ")))?;
+        *slot = if slot.is_object() {
+            let r: Range = value.parse()?;
+            serde_json::to_value(r).expect("range serialises")
+        } else {
+            let v: f64 = value
+                .trim()
+                .parse()
+                .map_err(|_| format!("`{value}` is not a number"))?;
+            serde_json::json!(v)
+        };
+        *self = serde_json::from_value(json).map_err(|e| format!("`{value}`: {e}"))?;
+        Ok(())
     }
 
     fn draw(&self, seed: u64) -> KinectV1Drawn {
@@ -234,6 +264,9 @@ impl Region {
 }
 
 const INVALID: f32 = f32::NEG_INFINITY;
+/// Raw-disparity difference between neighbours that counts as a depth step (about 14 mm at 0.9 m;
+/// a surface would need to be steeper than about 84 degrees to reach it continuously).
+const STEP_K: f32 = 6.0;
 const PERSON: u8 = 1;
 const WALL: u8 = 0;
 
@@ -400,12 +433,43 @@ fn kinect_v1(view: &SceneView, p: &KinectV1, d: &KinectV1Drawn, seed: u64) -> De
         k[li] += nk * g * noise[li];
     }
 
-    // Stage 5: window validity (edge erosion): too many invalid pixels in the window, or the far
-    // side of a depth step inside it.
+    // Stage 5: window validity (edge erosion). A correlation window fails when too many of its
+    // pixels are invalid, or when it straddles a depth discontinuity and the pixel is on the far
+    // side of it. Only true steps count (neighbours more than `STEP_K` raw units apart, not steep
+    // but continuous surfaces such as the side of a nose), and only far pixels to the left of a
+    // near edge, where the projector shadow already starts: Biwi's right-hand edges of near
+    // surfaces are direct steps with no gap (kinect.md Part 4), so the block matcher keeps the
+    // near value there.
     let valid: Vec<bool> = k.iter().map(|&v| v > INVALID).collect();
     let win = p.window_px.max(1) as usize | 1;
     let invalid_share = box_share(&r, &valid, win);
-    let kmax = window_max(&r, &k, win);
+    let mut near_edge = vec![INVALID; n];
+    for y in 0..r.h {
+        for x in 0..r.w {
+            let li = y * r.w + x;
+            let kv = k[li];
+            if kv == INVALID {
+                continue;
+            }
+            let mut step = false;
+            if x > 0 && k[li - 1] > INVALID && kv - k[li - 1] > STEP_K {
+                step = true;
+            }
+            if x + 1 < r.w && k[li + 1] > INVALID && kv - k[li + 1] > STEP_K {
+                step = true;
+            }
+            if y > 0 && k[li - r.w] > INVALID && kv - k[li - r.w] > STEP_K {
+                step = true;
+            }
+            if y + 1 < r.h && k[li + r.w] > INVALID && kv - k[li + r.w] > STEP_K {
+                step = true;
+            }
+            if step {
+                near_edge[li] = kv;
+            }
+        }
+    }
+    let kmax = window_max_right(&r, &near_edge, win);
     let (share_lim, spread_lim) = (d.window_invalid_share as f32, d.window_spread_k as f32);
     let mut dropped = vec![false; n];
     for li in 0..n {
@@ -590,18 +654,17 @@ fn box_share(r: &Region, valid: &[bool], win: usize) -> Vec<f32> {
     out
 }
 
-/// Maximum over the `win` x `win` window (separable), ignoring invalid pixels. Written as
-/// whole-row passes over a padded copy so the compiler vectorises them.
-fn window_max(r: &Region, v: &[f32], win: usize) -> Vec<f32> {
+/// Maximum over the pixels up to `win / 2` to the right (x+1..=x+win/2) and `win / 2` rows up
+/// and down: the near edges a far pixel's correlation window reaches on its right.
+fn window_max_right(r: &Region, v: &[f32], win: usize) -> Vec<f32> {
     let (w, h) = (r.w, r.h);
     let half = win / 2;
-    let pw = w + 2 * half;
-    let mut padded = vec![INVALID; pw];
+    let mut padded = vec![INVALID; w + half + 1];
     let mut tmp = vec![INVALID; w * (h + 2 * half)];
     for y in 0..h {
-        padded[half..half + w].copy_from_slice(&v[y * w..(y + 1) * w]);
+        padded[..w].copy_from_slice(&v[y * w..(y + 1) * w]);
         let dst = &mut tmp[(y + half) * w..(y + half + 1) * w];
-        for j in 0..win {
+        for j in 1..=half {
             for (o, s) in dst.iter_mut().zip(&padded[j..j + w]) {
                 *o = o.max(*s);
             }
