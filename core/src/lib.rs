@@ -12,6 +12,7 @@ pub mod camera;
 pub mod dataset;
 pub mod depth;
 pub mod error;
+pub mod kinect;
 pub mod label;
 pub mod pose;
 

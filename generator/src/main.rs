@@ -33,7 +33,7 @@ struct Cli {
 #[derive(Debug, Subcommand)]
 enum Command {
     /// Measure generator throughput (frames/s) by stage, threads, triangles and resolution.
-    Bench(BenchArgs),
+    Bench(Box<BenchArgs>),
     /// Realism report: kinect.md Part 3 statistics of real (Biwi) and synthetic frames side by
     /// side, with ratios and verdicts; writes realism.json and a montage with --out.
     Stats(StatsArgs),
@@ -176,7 +176,7 @@ fn main() -> ExitCode {
 fn run() -> Result<()> {
     let cli = Cli::parse();
     match cli.command {
-        Some(Command::Bench(b)) => bench(b),
+        Some(Command::Bench(b)) => bench(*b),
         Some(Command::Stats(s)) => {
             let report =
                 headgen::report::realism_report(&s.real, &s.synthetic, s.out.as_deref(), s.limit)?;

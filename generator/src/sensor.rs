@@ -16,22 +16,11 @@ use crate::mesh::Material;
 use crate::raster::{NO_TRIANGLE, RenderTarget, triangle_normal};
 use crate::sample::{Range, stage_seed};
 
-/// OpenNI shift-to-depth constants in closed form: `z = floor(C / (DOFF - k))` (kinect.md 1.2).
-pub const KINECT_C: f64 = 345_489.449_741_721_56;
-pub const KINECT_DOFF: f64 = 1_089.407_874_784_768;
+use headpose_core::kinect::{self, raw_shift as kinect_raw};
 
-/// Depth (mm) of raw shift `k` on the OpenNI table, `None` outside the valid range.
-pub fn kinect_table_depth(k: i32) -> Option<u16> {
-    if !(1..2047).contains(&k) {
-        return None;
-    }
-    let z = (KINECT_C / (KINECT_DOFF - k as f64)).floor();
-    (z > 0.0 && z < 10_000.0).then_some(z as u16)
-}
-
-/// Real-valued raw shift of a depth (mm).
-pub fn kinect_raw(z_mm: f64) -> f64 {
-    KINECT_DOFF - KINECT_C / z_mm
+/// Depth (mm) of raw shift `k` on the OpenNI table (`headpose_core::kinect`).
+fn kinect_table_depth(k: i32) -> Option<u16> {
+    u16::try_from(k).ok().and_then(kinect::openni_depth)
 }
 
 /// Which sensor to imitate.
@@ -365,7 +354,7 @@ fn kinect_v1(view: &SceneView, p: &KinectV1, d: &KinectV1Drawn, seed: u64) -> De
                 let ray = Vec3::new((gx as f32 - cx) / fx, (gy as f32 - cy) / fy, 1.0);
                 cos_t[li] = (-nrm.dot(ray) / ray.length()).clamp(0.0, 1.0);
                 mat[li] = view.materials[tri as usize];
-                (zi, (KINECT_DOFF as f32) - (KINECT_C as f32) / zi)
+                (zi, (kinect::DOFF as f32) - (kinect::C as f32) / zi)
             };
             z[li] = zi;
             let xp = gx as f32 - fb32 / zi;

@@ -22,8 +22,6 @@
 //! Statistics that are undefined for a frame (a share with an empty denominator, a median of no
 //! samples) are `None` (JSON `null`), and [`summarise`] leaves them out.
 
-use std::sync::OnceLock;
-
 use glam::DVec3;
 use headpose_core::{DepthImage, FrameLabel, Intrinsics};
 use serde::{Deserialize, Serialize};
@@ -31,9 +29,9 @@ use serde::{Deserialize, Serialize};
 use crate::morph::{Mask, Rect, disk_rects};
 
 /// OpenNI shift-to-depth constant: `z = floor(C / (DOFF - k))` (kinect.md 1.2).
-pub const TABLE_C: f64 = 345489.44974172156;
+pub const TABLE_C: f64 = headpose_core::kinect::C;
 /// OpenNI disparity offset, raw units.
-pub const TABLE_DOFF: f64 = 1089.407874784768;
+pub const TABLE_DOFF: f64 = headpose_core::kinect::DOFF;
 /// `f * b` (px * mm) of the projector-shadow width `w = f b (1/z_near - 1/z_far)`.
 pub const SHADOW_FB: f64 = 43186.0;
 /// Components of the person mask (and the silhouette) kept when at least this big.
@@ -53,35 +51,8 @@ pub const BLOB_BIN_UPPER: [usize; 5] = [1, 4, 16, 64, 256];
 /// Names of the hole-blob size bins.
 pub const BLOB_BIN_NAMES: [&str; 6] = ["1", "2-4", "5-16", "17-64", "65-256", ">=257"];
 
-/// Depth (mm) of raw shift `k` on the OpenNI table, `None` outside `0 < z < 10000`.
-pub fn openni_depth(k: u16) -> Option<u16> {
-    let z = (TABLE_C / (TABLE_DOFF - k as f64)).floor();
-    (z > 0.0 && z < 10000.0).then_some(z as u16)
-}
-
-/// For each depth 0..10000 mm, the smallest raw shift `k` in 1..=2047 producing it, or 0.
-fn shift_table() -> &'static [u16] {
-    static TABLE: OnceLock<Vec<u16>> = OnceLock::new();
-    TABLE.get_or_init(|| {
-        let mut t = vec![0u16; 10000];
-        for k in (1..=2047u16).rev() {
-            if let Some(z) = openni_depth(k) {
-                t[z as usize] = k;
-            }
-        }
-        t
-    })
-}
-
-/// The smallest raw shift whose OpenNI depth is `z` mm, `None` if `z` is not on the table.
-pub fn openni_shift(z: u16) -> Option<u16> {
-    shift_table().get(z as usize).copied().filter(|&k| k != 0)
-}
-
-/// Whether `z` mm is a value of the OpenNI table.
-pub fn on_openni_table(z: u16) -> bool {
-    openni_shift(z).is_some()
-}
+pub use headpose_core::kinect::{on_openni_table, openni_depth, openni_shift};
+use headpose_core::kinect::shift_table;
 
 /// Percentiles p50/p75/p90/p95/p99 (numpy `percentile`, linear interpolation).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]

@@ -76,7 +76,7 @@ fn gen_writes_a_labelled_dataset() {
         // Kinect v1 output: every value on the OpenNI table, near the labelled distance.
         for &d in &valid {
             assert!(
-                headpose_realism::stats::on_openni_table(d),
+                headpose_core::kinect::on_openni_table(d),
                 "off-table depth {d}"
             );
         }
