@@ -134,24 +134,24 @@ pub fn write_dataset(dir: &Path, spec: &SynthSpec) -> Result<Vec<FrameLabel>> {
             .with_context(|| format!("creating {}", path.display()))?;
         img.write_png(&path)?;
         let uv = k.project(center).context("head behind the camera")?;
-        labels.push(FrameLabel {
-            id,
-            file,
-            pitch: e.pitch,
-            yaw: e.yaw,
-            roll: e.roll,
-            convention: Convention::PROJECT,
-            rotation: rows(&pose.rotation),
-            center_mm: center.to_array(),
-            center_px: [uv.x, uv.y],
-            intrinsics: k,
-            mesh: "synthetic-ellipsoid".into(),
-            identity,
-            seed: spec.seed.wrapping_mul(1_000_003).wrapping_add(id),
-            exr: None,
-            sensor: serde_json::Value::Null,
-            expressions: Vec::new(),
-        });
+        // Through JSON, so optional label fields added later default as they do for readers.
+        let label: FrameLabel = serde_json::from_value(serde_json::json!({
+            "id": id,
+            "file": file,
+            "pitch": e.pitch,
+            "yaw": e.yaw,
+            "roll": e.roll,
+            "convention": Convention::PROJECT,
+            "rotation": rows(&pose.rotation),
+            "center_mm": center.to_array(),
+            "center_px": [uv.x, uv.y],
+            "intrinsics": k,
+            "mesh": "synthetic-ellipsoid",
+            "identity": identity,
+            "seed": spec.seed.wrapping_mul(1_000_003).wrapping_add(id),
+        }))
+        .context("building a label")?;
+        labels.push(label);
     }
     let mut out = String::new();
     for l in &labels {
