@@ -38,12 +38,49 @@ pub struct FrameLabel {
     /// Per-frame sensor parameters as drawn (domain randomisation), if any.
     #[serde(default, skip_serializing_if = "serde_json::Value::is_null")]
     pub sensor: serde_json::Value,
+    /// What the scene around the head held (body, hair style, accessory), if any.
+    #[serde(default, skip_serializing_if = "serde_json::Value::is_null")]
+    pub scene: serde_json::Value,
     /// Expression weights used, by name (ICT meshes).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub expressions: Vec<(String, f32)>,
 }
 
 impl FrameLabel {
+    /// A label for a frame of `pose`: angles in the project convention computed from the matrix,
+    /// `center_px` the pinhole projection of the centre (zero behind the camera), seed 0 and no
+    /// sensor, scene or expression records (callers fill those in).
+    pub fn new(
+        id: u64,
+        file: String,
+        pose: &HeadPose,
+        intrinsics: Intrinsics,
+        mesh: String,
+        identity: u32,
+    ) -> Self {
+        let e = Convention::PROJECT.from_matrix(&pose.rotation);
+        let px = intrinsics.project(pose.center).unwrap_or_default();
+        FrameLabel {
+            id,
+            file,
+            pitch: e.pitch,
+            yaw: e.yaw,
+            roll: e.roll,
+            convention: Convention::PROJECT,
+            rotation: pose.rotation_rows(),
+            center_mm: pose.center.to_array(),
+            center_px: px.to_array(),
+            intrinsics,
+            mesh,
+            identity,
+            seed: 0,
+            exr: None,
+            sensor: serde_json::Value::Null,
+            scene: serde_json::Value::Null,
+            expressions: Vec::new(),
+        }
+    }
+
     pub fn euler(&self) -> EulerDeg {
         EulerDeg::new(self.pitch, self.yaw, self.roll)
     }

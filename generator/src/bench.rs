@@ -61,7 +61,7 @@ pub fn measure(
                     if stage == Stage::Render {
                         return r.target.bounds().map_or(0, |b| b.0 as usize);
                     }
-                    let (img, _) = r.sense(source, &cfg.intrinsics, &cfg.sensor, s.seed);
+                    let (img, _) = r.sense(&cfg.intrinsics, &cfg.sensor, s.seed);
                     if stage == Stage::RenderSensorPng {
                         img.to_png_bytes(PngSpeed::Fast).len()
                     } else {

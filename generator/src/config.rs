@@ -6,6 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::head::ExpressionSampling;
 use crate::sample::{Placement, PoseDistribution};
+use crate::scene::SceneParams;
 use crate::sensor::Sensor;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -29,6 +30,9 @@ pub struct GenConfig {
     pub exr: bool,
     /// Draw back faces too (meshes with unreliable winding).
     pub two_sided: bool,
+    /// Body, hair and accessories around the head.
+    #[serde(default)]
+    pub scene: SceneParams,
 }
 
 impl GenConfig {

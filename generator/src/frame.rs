@@ -3,15 +3,20 @@
 
 use glam::{DVec3, Vec3};
 use headpose_core::dataset::frame_file;
-use headpose_core::{Convention, DepthImage, EulerDeg, FrameLabel, HeadPose, Intrinsics};
+use headpose_core::{DepthImage, EulerDeg, FrameLabel, HeadPose, Intrinsics};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::config::GenConfig;
 use crate::head::HeadSource;
+use crate::mesh::Material;
 use crate::raster::{Culling, RasterStats, RenderTarget, rasterize};
-use crate::sample::frame_seed;
+use crate::sample::{frame_seed, stage_seed};
+use crate::scene::{SceneDrawn, SceneMesh, SceneParams, bend_neck, build_scene};
 use crate::sensor::{SceneView, Sensor, sense};
+
+/// Stage number of the scene's random stream (the sensor uses 0-7).
+const SCENE_STAGE: u64 = 100;
 
 /// Everything random about a frame, drawn from its seed.
 #[derive(Debug, Clone, PartialEq)]
@@ -53,15 +58,61 @@ pub struct Renderer {
     pub target: RenderTarget,
     head: Vec<Vec3>,
     cam: Vec<Vec3>,
+    /// Triangles and materials of the last frame: the head's, then the scene's.
+    tris: Vec<[u32; 3]>,
+    mats: Vec<Material>,
+    scene: SceneMesh,
 }
 
 impl Renderer {
     pub fn new(cfg: &GenConfig) -> Self {
+        Self::with_size(cfg.intrinsics.width, cfg.intrinsics.height)
+    }
+
+    fn with_size(width: u32, height: u32) -> Self {
         Renderer {
-            target: RenderTarget::new(cfg.intrinsics.width, cfg.intrinsics.height),
+            target: RenderTarget::new(width, height),
             head: Vec::new(),
             cam: Vec::new(),
+            tris: Vec::new(),
+            mats: Vec::new(),
+            scene: SceneMesh::default(),
         }
+    }
+
+    /// Pose the head (and the scene around it: body, hair, accessories) and rasterise it.
+    fn draw(
+        &mut self,
+        source: &HeadSource,
+        pose: &HeadPose,
+        scene: Option<(&SceneParams, u64)>,
+        k: &Intrinsics,
+        culling: Culling,
+    ) -> (RasterStats, Option<SceneDrawn>) {
+        self.tris.clear();
+        self.tris.extend_from_slice(&source.triangles);
+        self.mats.clear();
+        self.mats.extend_from_slice(&source.materials);
+        let drawn = scene.map(|(params, seed)| {
+            let drawn = build_scene(
+                params,
+                &self.head,
+                &source.triangles,
+                pose,
+                seed,
+                &mut self.scene,
+            );
+            bend_neck(&drawn, &mut self.head);
+            drawn
+        });
+        pose_vertices(pose, &self.head, &mut self.cam);
+        if drawn.is_some() {
+            self.scene
+                .append_to(&mut self.cam, &mut self.tris, &mut self.mats);
+        }
+        self.target.clear();
+        let stats = rasterize(&self.cam, &self.tris, k, culling, &mut self.target);
+        (stats, drawn)
     }
 
     /// Camera-frame vertices of the last rasterised frame.
@@ -69,28 +120,24 @@ impl Renderer {
         &self.cam
     }
 
-    /// Rasterise the posed head of `spec` into `self.target`.
+    /// Rasterise the posed head of `spec`, with its scene, into `self.target`.
     pub fn rasterize(
         &mut self,
         cfg: &GenConfig,
         source: &HeadSource,
         spec: &FrameSpec,
-    ) -> RasterStats {
+    ) -> (RasterStats, Option<SceneDrawn>) {
         source.vertices(spec.identity, &spec.expressions, &mut self.head);
-        pose_vertices(&spec.pose(), &self.head, &mut self.cam);
-        self.target.clear();
         let culling = if cfg.two_sided {
             Culling::None
         } else {
             Culling::BackFaces
         };
-        rasterize(
-            &self.cam,
-            &source.triangles,
-            &cfg.intrinsics,
-            culling,
-            &mut self.target,
-        )
+        let scene = cfg
+            .scene
+            .enabled()
+            .then(|| (&cfg.scene, stage_seed(spec.seed, SCENE_STAGE)));
+        self.draw(source, &spec.pose(), scene, &cfg.intrinsics, culling)
     }
 }
 
@@ -115,7 +162,6 @@ impl Renderer {
     /// Sense what was last rasterised.
     pub fn sense(
         &self,
-        source: &HeadSource,
         k: &Intrinsics,
         sensor: &Sensor,
         seed: u64,
@@ -123,8 +169,8 @@ impl Renderer {
         let view = SceneView {
             target: &self.target,
             verts_cam: &self.cam,
-            triangles: &source.triangles,
-            materials: &source.materials,
+            triangles: &self.tris,
+            materials: &self.mats,
             k,
         };
         sense(sensor, &view, seed)
@@ -141,54 +187,40 @@ pub fn render_pose(
     sensor: &Sensor,
     seed: u64,
 ) -> DepthImage {
-    let mut r = Renderer {
-        target: RenderTarget::new(k.width, k.height),
-        head: Vec::new(),
-        cam: Vec::new(),
-    };
+    let mut r = Renderer::with_size(k.width, k.height);
     source.vertices(identity, &[], &mut r.head);
-    pose_vertices(pose, &r.head, &mut r.cam);
-    rasterize(
-        &r.cam,
-        &source.triangles,
-        k,
-        Culling::BackFaces,
-        &mut r.target,
-    );
-    r.sense(source, k, sensor, seed).0
+    r.draw(source, pose, None, k, Culling::BackFaces);
+    r.sense(k, sensor, seed).0
 }
 
 /// Render frame `id` of the dataset `cfg`.
 pub fn render_frame(cfg: &GenConfig, source: &HeadSource, id: u64, r: &mut Renderer) -> Frame {
     let spec = FrameSpec::draw(cfg, source, id);
-    r.rasterize(cfg, source, &spec);
-    let (depth, sensor) = r.sense(source, &cfg.intrinsics, &cfg.sensor, spec.seed);
+    let (_, drawn) = r.rasterize(cfg, source, &spec);
+    let (depth, sensor) = r.sense(&cfg.intrinsics, &cfg.sensor, spec.seed);
     let ideal = cfg.exr.then(|| r.target.depth_mm());
     let pose = spec.pose();
-    let e = pose.euler();
-    let uv = cfg.intrinsics.project(pose.center).unwrap_or_default();
     let file = frame_file(id);
     let label = FrameLabel {
-        id,
         exr: cfg.exr.then(|| file.replace(".png", ".exr")),
-        file,
-        pitch: e.pitch,
-        yaw: e.yaw,
-        roll: e.roll,
-        convention: Convention::PROJECT,
-        rotation: pose.rotation_rows(),
-        center_mm: pose.center.to_array(),
-        center_px: uv.to_array(),
-        intrinsics: cfg.intrinsics,
-        mesh: source.mesh_label(spec.identity),
-        identity: spec.identity,
         seed: spec.seed,
         sensor,
+        scene: drawn.map_or(serde_json::Value::Null, |d| {
+            serde_json::to_value(d).expect("scene serialises")
+        }),
         expressions: spec
             .expressions
             .iter()
             .map(|&(j, w)| (source.expression_name(j).to_string(), w))
             .collect(),
+        ..FrameLabel::new(
+            id,
+            file,
+            &pose,
+            cfg.intrinsics,
+            source.mesh_label(spec.identity),
+            spec.identity,
+        )
     };
     Frame {
         label,

@@ -9,6 +9,7 @@ use headgen::bench::{Stage, measure};
 use headgen::config::GenConfig;
 use headgen::head::{ExpressionSampling, HeadSource};
 use headgen::sample::{Placement, PoseDistribution, Range};
+use headgen::scene::SceneParams;
 use headgen::sensor::{KinectV1, Sensor};
 use headgen::writer::{Shard, generate};
 use headpose_core::CameraPreset;
@@ -118,6 +119,15 @@ struct SceneArgs {
     /// Draw back faces too (for meshes with inconsistent winding).
     #[arg(long)]
     two_sided: bool,
+    /// No body (neck, shoulders, torso) below the head.
+    #[arg(long)]
+    no_body: bool,
+    /// No hair on the scalp.
+    #[arg(long)]
+    no_hair: bool,
+    /// Probability per frame of an accessory or occluder (glasses, a hand or a phone).
+    #[arg(long, default_value_t = 0.0)]
+    accessories: f32,
 }
 
 #[derive(Debug, Args)]
@@ -269,6 +279,12 @@ fn build_config(
         sensor,
         exr,
         two_sided: scene.two_sided,
+        scene: SceneParams {
+            body: !scene.no_body,
+            hair: !scene.no_hair,
+            accessories: scene.accessories.clamp(0.0, 1.0),
+            ..SceneParams::default()
+        },
     };
     Ok((cfg, source))
 }

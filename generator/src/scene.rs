@@ -190,6 +190,13 @@ pub struct SceneParams {
     pub hair_ragged: Range,
 }
 
+impl SceneParams {
+    /// Whether there is anything to build.
+    pub fn enabled(&self) -> bool {
+        self.body || self.hair || self.accessories > 0.0
+    }
+}
+
 impl Default for SceneParams {
     fn default() -> Self {
         SceneParams {

@@ -56,14 +56,12 @@ mod numfmt;
 
 use std::path::{Path, PathBuf};
 
-use headpose_core::{Convention, FrameLabel, HeadPose, Intrinsics};
+use headpose_core::{FrameLabel, HeadPose, Intrinsics};
 
 pub use error::{DepthBinError, Error, Result};
 pub use numfmt::fmt_g;
 
-/// A project label for a real frame: angles in the project convention computed from the matrix,
-/// `seed` 0, no sensor parameters. `center_px` is the pinhole projection of the centre (zero if
-/// the centre is not in front of the camera).
+/// A project label for a real frame (`FrameLabel::new`: angles from the matrix, seed 0).
 pub(crate) fn label_for(
     id: u64,
     file: String,
@@ -72,26 +70,7 @@ pub(crate) fn label_for(
     mesh: String,
     identity: u32,
 ) -> FrameLabel {
-    let e = Convention::PROJECT.from_matrix(&pose.rotation);
-    let px = intrinsics.project(pose.center).unwrap_or_default();
-    FrameLabel {
-        id,
-        file,
-        pitch: e.pitch,
-        yaw: e.yaw,
-        roll: e.roll,
-        convention: Convention::PROJECT,
-        rotation: pose.rotation_rows(),
-        center_mm: pose.center.to_array(),
-        center_px: px.to_array(),
-        intrinsics,
-        mesh,
-        identity,
-        seed: 0,
-        exr: None,
-        sensor: serde_json::Value::Null,
-        expressions: Vec::new(),
-    }
+    FrameLabel::new(id, file, pose, intrinsics, mesh, identity)
 }
 
 /// Read a real depth file by its extension: `.bin` as a Biwi `depth.bin`, `.png` as a 16-bit

@@ -51,8 +51,8 @@ pub const BLOB_BIN_UPPER: [usize; 5] = [1, 4, 16, 64, 256];
 /// Names of the hole-blob size bins.
 pub const BLOB_BIN_NAMES: [&str; 6] = ["1", "2-4", "5-16", "17-64", "65-256", ">=257"];
 
-pub use headpose_core::kinect::{on_openni_table, openni_depth, openni_shift};
 use headpose_core::kinect::shift_table;
+pub use headpose_core::kinect::{on_openni_table, openni_depth, openni_shift};
 
 /// Percentiles p50/p75/p90/p95/p99 (numpy `percentile`, linear interpolation).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]

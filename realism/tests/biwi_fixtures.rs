@@ -197,7 +197,7 @@ fn montage_of_the_real_frames() {
 /// must come out identical and the report all "ok".
 #[test]
 fn dataset_round_trip_compares_equal() {
-    use headpose_core::{Convention, FrameLabel, HeadPose, dataset};
+    use headpose_core::{FrameLabel, HeadPose, dataset};
     let Some(dir) = fixtures() else { return };
     let tmp = tempfile::tempdir().unwrap();
     let k = Intrinsics::KINECT_V1;
@@ -214,25 +214,7 @@ fn dataset_round_trip_compares_equal() {
         std::fs::create_dir_all(path.parent().unwrap()).unwrap();
         d.write_png(&path).unwrap();
         let pose = HeadPose::from_euler(e, c);
-        let uv = k.project(c).unwrap();
-        let label = FrameLabel {
-            id: i as u64,
-            file,
-            pitch: e.pitch,
-            yaw: e.yaw,
-            roll: e.roll,
-            convention: Convention::PROJECT,
-            rotation: pose.rotation_rows(),
-            center_mm: c.to_array(),
-            center_px: [uv.x, uv.y],
-            intrinsics: k,
-            mesh: "biwi".into(),
-            identity: 0,
-            seed: 0,
-            exr: None,
-            sensor: serde_json::Value::Null,
-            expressions: Vec::new(),
-        };
+        let label = FrameLabel::new(i as u64, file, &pose, k, "biwi".into(), 0);
         labels += &serde_json::to_string(&label).unwrap();
         labels.push('\n');
     }

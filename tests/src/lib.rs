@@ -10,12 +10,34 @@ pub fn bin(name: &str) -> PathBuf {
     // target/<profile>/deps/<test> -> target/<profile>/<name>
     let dir = exe.parent().and_then(|d| d.parent()).expect("target dir");
     let path = dir.join(format!("{name}{}", std::env::consts::EXE_SUFFIX));
+    if !path.exists() {
+        build_binaries(dir);
+    }
     assert!(
         path.exists(),
         "{} is missing: run the suite with `cargo test --workspace`, which builds every binary",
         path.display()
     );
     path
+}
+
+/// When only this package's tests were built (`cargo test -p headpose-tests`), build the
+/// workspace binaries once, into the same target folder and profile.
+fn build_binaries(profile_dir: &std::path::Path) {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let target = profile_dir.parent().expect("target dir");
+        let mut cmd = Command::new(cargo);
+        cmd.args(["build", "--workspace", "--bins"])
+            .env("CARGO_TARGET_DIR", target);
+        if profile_dir.file_name().is_some_and(|n| n == "release") {
+            cmd.arg("--release");
+        }
+        eprintln!("building the workspace binaries for the end-to-end tests: {cmd:?}");
+        let status = cmd.status().expect("run cargo build");
+        assert!(status.success(), "cargo build --workspace --bins failed");
+    });
 }
 
 /// Run a binary with arguments, returning its output (never panics on a non-zero exit).

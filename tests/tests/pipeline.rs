@@ -1,0 +1,162 @@
+//! The whole user journey through the CLIs: gen -> train -> eval -> predict, on tiny data.
+
+use std::path::Path;
+
+use headpose_core::Dataset;
+use headpose_tests::{fails, ok};
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+#[test]
+fn gen_train_eval_predict() {
+    let tmp = tempfile::tempdir().unwrap();
+    let train_data = tmp.path().join("train");
+    let test_data = tmp.path().join("test");
+    let run = tmp.path().join("run");
+    // Training people 0..8, test people 1000..1004: the test identities are never seen.
+    ok(
+        "gen",
+        &[
+            "--count",
+            "96",
+            "--out",
+            s(&train_data),
+            "--identities",
+            "0..8",
+            "-q",
+        ],
+    );
+    ok(
+        "gen",
+        &[
+            "--count",
+            "16",
+            "--out",
+            s(&test_data),
+            "--identities",
+            "1000..1004",
+            "--seed",
+            "9",
+            "-q",
+        ],
+    );
+    ok(
+        "train",
+        &[
+            "--synthetic",
+            "--data",
+            s(&train_data),
+            "--out",
+            s(&run),
+            "--epochs",
+            "2",
+            "--quiet",
+        ],
+    );
+    for f in ["best.bpk", "model.json", "log.json", "curves.png"] {
+        assert!(run.join(f).is_file(), "train wrote no {f}");
+    }
+    let log: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(run.join("log.json")).unwrap()).unwrap();
+    assert!(
+        log.to_string().contains("val"),
+        "log.json has no validation entries: {log}"
+    );
+
+    // Re-running the finished command resumes (nothing to do) instead of starting over.
+    ok(
+        "train",
+        &[
+            "--synthetic",
+            "--data",
+            s(&train_data),
+            "--out",
+            s(&run),
+            "--epochs",
+            "2",
+            "--quiet",
+        ],
+    );
+
+    let eval_out = tmp.path().join("eval");
+    let table = ok(
+        "eval",
+        &[
+            "--model",
+            s(&run),
+            "--data",
+            s(&test_data),
+            "--out",
+            s(&eval_out),
+        ],
+    );
+    for word in ["pitch", "roll", "yaw", "Venturelli"] {
+        assert!(table.contains(word), "eval table lacks {word}:\n{table}");
+    }
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(eval_out.join("report.json")).unwrap()).unwrap();
+    assert!(report.to_string().contains("geodesic"), "{report}");
+
+    let ds = Dataset::open(&test_data).unwrap();
+    let l = &ds.labels[0];
+    let depth = ds.depth_path(l);
+    let c = format!("{},{},{}", l.center_mm[0], l.center_mm[1], l.center_mm[2]);
+    let overlay = tmp.path().join("overlay.png");
+    let out = ok(
+        "predict",
+        &[
+            "--model",
+            s(&run),
+            "--depth",
+            s(&depth),
+            "--center",
+            &c,
+            "--overlay",
+            s(&overlay),
+            "--json",
+        ],
+    );
+    let pred: serde_json::Value =
+        serde_json::from_str(out.trim()).unwrap_or_else(|e| panic!("{e}: {out}"));
+    for k in ["pitch", "yaw", "roll"] {
+        let v = pred[k]
+            .as_f64()
+            .unwrap_or_else(|| panic!("no {k} in {pred}"));
+        assert!(v.abs() <= 180.0);
+    }
+    assert!(overlay.is_file());
+
+    // Bad input: clear errors, no panics.
+    fails(
+        "eval",
+        &[
+            "--model",
+            s(&tmp.path().join("nope")),
+            "--data",
+            s(&test_data),
+        ],
+    );
+    fails(
+        "predict",
+        &[
+            "--model",
+            s(&run),
+            "--depth",
+            s(&tmp.path().join("missing.png")),
+            "--center",
+            &c,
+        ],
+    );
+    fails(
+        "train",
+        &[
+            "--synthetic",
+            "--data",
+            s(&tmp.path().join("void")),
+            "--out",
+            s(&run),
+        ],
+    );
+}
