@@ -309,7 +309,7 @@ impl IctFrame {
 
     /// The frame as a project label. `identity` is the sequence number (one subject a sequence).
     pub fn label(&self, root: &Path) -> FrameLabel {
-        crate::label_for(
+        headpose_core::FrameLabel::new(
             self.id(),
             crate::relative_file(&self.png_path, root),
             &self.pose,

@@ -56,22 +56,10 @@ mod numfmt;
 
 use std::path::{Path, PathBuf};
 
-use headpose_core::{FrameLabel, HeadPose, Intrinsics};
+use headpose_core::FrameLabel;
 
 pub use error::{DepthBinError, Error, Result};
 pub use numfmt::fmt_g;
-
-/// A project label for a real frame (`FrameLabel::new`: angles from the matrix, seed 0).
-pub(crate) fn label_for(
-    id: u64,
-    file: String,
-    pose: &HeadPose,
-    intrinsics: Intrinsics,
-    mesh: String,
-    identity: u32,
-) -> FrameLabel {
-    FrameLabel::new(id, file, pose, intrinsics, mesh, identity)
-}
 
 /// Read a real depth file by its extension: `.bin` as a Biwi `depth.bin`, `.png` as a 16-bit
 /// depth PNG (millimetres).

@@ -15,6 +15,16 @@ fn gen_train_eval_predict() {
     let train_data = tmp.path().join("train");
     let test_data = tmp.path().join("test");
     let run = tmp.path().join("run");
+    let train_args = [
+        "--synthetic",
+        "--data",
+        s(&train_data),
+        "--out",
+        s(&run),
+        "--epochs",
+        "2",
+        "--quiet",
+    ];
     // Training people 0..8, test people 1000..1004: the test identities are never seen.
     ok(
         "gen",
@@ -42,19 +52,7 @@ fn gen_train_eval_predict() {
             "-q",
         ],
     );
-    ok(
-        "train",
-        &[
-            "--synthetic",
-            "--data",
-            s(&train_data),
-            "--out",
-            s(&run),
-            "--epochs",
-            "2",
-            "--quiet",
-        ],
-    );
+    ok("train", &train_args);
     for f in ["best.bpk", "model.json", "log.json", "curves.png"] {
         assert!(run.join(f).is_file(), "train wrote no {f}");
     }
@@ -66,19 +64,7 @@ fn gen_train_eval_predict() {
     );
 
     // Re-running the finished command resumes (nothing to do) instead of starting over.
-    ok(
-        "train",
-        &[
-            "--synthetic",
-            "--data",
-            s(&train_data),
-            "--out",
-            s(&run),
-            "--epochs",
-            "2",
-            "--quiet",
-        ],
-    );
+    ok("train", &train_args);
 
     let eval_out = tmp.path().join("eval");
     let table = ok(

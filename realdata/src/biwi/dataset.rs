@@ -131,7 +131,7 @@ impl BiwiFrame {
 
     /// The frame as a project label (`file` relative to `root` where possible).
     pub fn label(&self, root: &Path) -> FrameLabel {
-        crate::label_for(
+        headpose_core::FrameLabel::new(
             self.id(),
             crate::relative_file(&self.depth_path, root),
             &self.pose,
