@@ -115,11 +115,6 @@ impl Renderer {
         (stats, drawn)
     }
 
-    /// Camera-frame vertices of the last rasterised frame.
-    pub fn camera_vertices(&self) -> &[Vec3] {
-        &self.cam
-    }
-
     /// Rasterise the posed head of `spec`, with its scene, into `self.target`.
     pub fn rasterize(
         &mut self,

@@ -21,20 +21,6 @@ pub enum Material {
     Other = 6,
 }
 
-impl Material {
-    pub fn from_u8(v: u8) -> Option<Material> {
-        Some(match v {
-            1 => Material::Skin,
-            2 => Material::Eye,
-            3 => Material::Hair,
-            4 => Material::Glasses,
-            5 => Material::Cloth,
-            6 => Material::Other,
-            _ => return None,
-        })
-    }
-}
-
 /// An indexed triangle mesh in the head frame, mm.
 #[derive(Debug, Clone, Default)]
 pub struct Mesh {

@@ -23,9 +23,11 @@ fn camera() -> Intrinsics {
 }
 
 fn render(pitch: f64, yaw: f64, roll: f64, c: [f64; 3]) -> DepthImage {
-    let source = HeadSource::load("default", 0..1, 1.0).unwrap();
+    // Built once for all renders of all tests.
+    static SOURCE: std::sync::OnceLock<HeadSource> = std::sync::OnceLock::new();
+    let source = SOURCE.get_or_init(|| HeadSource::load("default", 0..1, 1.0).unwrap());
     let pose = HeadPose::from_euler(EulerDeg::new(pitch, yaw, roll), DVec3::from_array(c));
-    render_pose(&source, 0, &pose, &camera(), &Sensor::Clean, 0)
+    render_pose(source, 0, &pose, &camera(), &Sensor::Clean, 0)
 }
 
 fn golden_path(name: &str) -> PathBuf {

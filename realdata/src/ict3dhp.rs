@@ -502,19 +502,7 @@ impl IctDataset {
         frames: impl IntoIterator<Item = &'a IctFrame>,
         skip_corrupt: bool,
     ) -> Result<(Vec<IctSample>, Vec<Skipped>)> {
-        let mut out = Vec::new();
-        let mut skipped = Vec::new();
-        for f in frames {
-            match self.load(f) {
-                Ok(s) => out.push(s),
-                Err(e) if skip_corrupt => skipped.push(Skipped {
-                    path: e.path().to_path_buf(),
-                    reason: e.to_string(),
-                }),
-                Err(e) => return Err(e),
-            }
-        }
-        Ok((out, skipped))
+        crate::load_each(frames, skip_corrupt, |f| self.load(f))
     }
 
     /// What was found, for the user: per sequence the PNG naming, format and counts.

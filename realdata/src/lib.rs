@@ -61,6 +61,28 @@ use headpose_core::FrameLabel;
 pub use error::{DepthBinError, Error, Result};
 pub use numfmt::fmt_g;
 
+/// Load every item with `load`; with `skip_corrupt`, failures are left out and returned with
+/// their reason, otherwise the first failure is the error. Shared by the Biwi and ICT-3DHP loaders.
+pub(crate) fn load_each<I, S>(
+    items: impl IntoIterator<Item = I>,
+    skip_corrupt: bool,
+    mut load: impl FnMut(I) -> Result<S>,
+) -> Result<(Vec<S>, Vec<biwi::Skipped>)> {
+    let mut out = Vec::new();
+    let mut skipped = Vec::new();
+    for item in items {
+        match load(item) {
+            Ok(s) => out.push(s),
+            Err(e) if skip_corrupt => skipped.push(biwi::Skipped {
+                path: e.path().to_path_buf(),
+                reason: e.to_string(),
+            }),
+            Err(e) => return Err(e),
+        }
+    }
+    Ok((out, skipped))
+}
+
 /// Read a real depth file by its extension: `.bin` as a Biwi `depth.bin`, `.png` as a 16-bit
 /// depth PNG (millimetres).
 pub fn read_depth_file(path: impl AsRef<Path>) -> Result<headpose_core::DepthImage> {

@@ -1,7 +1,8 @@
 //! Test vectors on the real Biwi frames in `shared/fixtures/biwi/fanelli_demo` (datasets.md §4.2),
 //! and the one real `pose.txt` vector (seq 12, frame 00003, datasets.md §1.5 / §1.7).
 
-use std::path::PathBuf;
+mod common;
+use common::fixture_dir;
 
 use glam::DVec3;
 use headpose_core::pose::{from_rows, rows};
@@ -10,21 +11,6 @@ use headpose_realdata::biwi::{
     parse_depth_bin, read_cal, read_depth_bin, read_pose_bin, read_pose_txt, write_cal,
     write_depth_bin, write_pose_bin, write_pose_txt,
 };
-
-/// `../shared/fixtures/biwi/fanelli_demo`, or `None` (with a message) where it is absent.
-fn fixture_dir() -> Option<PathBuf> {
-    let dir =
-        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/fixtures/biwi/fanelli_demo");
-    if dir.join("depth.cal").is_file() {
-        Some(dir)
-    } else {
-        eprintln!(
-            "SKIPPED: Biwi fixtures not found at {} (the shared/ folder beside the repository is absent)",
-            dir.display()
-        );
-        None
-    }
-}
 
 struct Vector {
     frame: &'static str,

@@ -1,6 +1,9 @@
 //! Dataset layouts: opening the fixture folder, export -> load round trips for both layouts,
 //! corrupt files (clear errors naming the file, or skipped and counted), bad inputs.
 
+mod common;
+use common::fixture_dir;
+
 use std::path::{Path, PathBuf};
 
 use glam::DVec3;
@@ -12,20 +15,6 @@ use headpose_realdata::biwi::{
 use headpose_realdata::export::{BiwiWriter, export_biwi_sequence, export_ict_sequence};
 use headpose_realdata::ict3dhp::{self, IctDataset, IctOptions};
 use headpose_realdata::{DepthBinError, Error};
-
-fn fixture_dir() -> Option<PathBuf> {
-    let dir =
-        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/fixtures/biwi/fanelli_demo");
-    if dir.join("depth.cal").is_file() {
-        Some(dir)
-    } else {
-        eprintln!(
-            "SKIPPED: Biwi fixtures not found at {} (the shared/ folder beside the repository is absent)",
-            dir.display()
-        );
-        None
-    }
-}
 
 /// A 640x480 frame with an ellipse of depth around the projected centre.
 fn frame(k: &Intrinsics, i: u32) -> (DepthImage, HeadPose) {

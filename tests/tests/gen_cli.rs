@@ -100,7 +100,6 @@ fn gen_writes_a_labelled_dataset() {
         assert!(l.pitch.abs() <= 60.0 && l.yaw.abs() <= 75.0 && l.roll.abs() <= 50.0);
         let uv = l.intrinsics.project(l.pose().center).unwrap();
         assert!((uv.x - l.center_px[0]).abs() < 1e-6 && (uv.y - l.center_px[1]).abs() < 1e-6);
-        // The centre's pixel shows the head or lies just off it (it is inside the head).
         assert!(l.identity < 100 && l.mesh.starts_with("default:"));
         assert!(out.join(l.exr.as_ref().unwrap()).is_file());
     }

@@ -354,19 +354,7 @@ impl BiwiDataset {
         frames: impl IntoIterator<Item = &'a BiwiFrame>,
         skip_corrupt: bool,
     ) -> Result<(Vec<BiwiSample>, Vec<Skipped>)> {
-        let mut out = Vec::new();
-        let mut skipped = Vec::new();
-        for f in frames {
-            match self.load(f) {
-                Ok(s) => out.push(s),
-                Err(e) if skip_corrupt => skipped.push(Skipped {
-                    path: e.path().to_path_buf(),
-                    reason: e.to_string(),
-                }),
-                Err(e) => return Err(e),
-            }
-        }
-        Ok((out, skipped))
+        crate::load_each(frames, skip_corrupt, |f| self.load(f))
     }
 
     /// The paper's protocol on the sequences present: test on 11 and 12, train on the rest.
