@@ -4,6 +4,7 @@
 use headpose_core::{CameraPreset, Intrinsics};
 use serde::{Deserialize, Serialize};
 
+use crate::background::Look;
 use crate::head::ExpressionSampling;
 use crate::sample::{Placement, PoseDistribution};
 use crate::scene::SceneParams;
@@ -33,6 +34,9 @@ pub struct GenConfig {
     /// Body, hair and accessories around the head.
     #[serde(default)]
     pub scene: SceneParams,
+    /// What surrounds the person: `biwi` (nothing, background 0) or `scene` (background geometry).
+    #[serde(default)]
+    pub look: Look,
 }
 
 impl GenConfig {

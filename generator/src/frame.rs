@@ -7,6 +7,7 @@ use headpose_core::{DepthImage, EulerDeg, FrameLabel, HeadPose, Intrinsics};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use crate::background::{BackgroundDrawn, BackgroundParams, Look, build_background};
 use crate::config::GenConfig;
 use crate::head::HeadSource;
 use crate::mesh::Material;
@@ -15,8 +16,10 @@ use crate::sample::{frame_seed, stage_seed};
 use crate::scene::{SceneDrawn, SceneMesh, SceneParams, bend_neck, build_scene};
 use crate::sensor::{SceneView, Sensor, sense};
 
-/// Stage number of the scene's random stream (the sensor uses 0-7).
+/// Stage number of the scene's random stream (the sensors use 0-17).
 const SCENE_STAGE: u64 = 100;
+/// Stage number of the background's random stream (`--look scene`).
+const BACKGROUND_STAGE: u64 = 101;
 
 /// Everything random about a frame, drawn from its seed.
 #[derive(Debug, Clone, PartialEq)]
@@ -62,6 +65,9 @@ pub struct Renderer {
     tris: Vec<[u32; 3]>,
     mats: Vec<Material>,
     scene: SceneMesh,
+    background_mesh: SceneMesh,
+    /// The background of the last frame (`--look scene`), for its label.
+    pub background: Option<BackgroundDrawn>,
 }
 
 impl Renderer {
@@ -77,6 +83,8 @@ impl Renderer {
             tris: Vec::new(),
             mats: Vec::new(),
             scene: SceneMesh::default(),
+            background_mesh: SceneMesh::default(),
+            background: None,
         }
     }
 
@@ -86,6 +94,7 @@ impl Renderer {
         source: &HeadSource,
         pose: &HeadPose,
         scene: Option<(&SceneParams, u64)>,
+        background: Option<(&BackgroundParams, u64)>,
         k: &Intrinsics,
         culling: Culling,
     ) -> (RasterStats, Option<SceneDrawn>) {
@@ -110,6 +119,23 @@ impl Renderer {
             self.scene
                 .append_to(&mut self.cam, &mut self.tris, &mut self.mats);
         }
+        self.background = background.map(|(params, seed)| {
+            let half_fov = (
+                (k.width as f64 / (2.0 * k.fx)) as f32,
+                (k.height as f64 / (2.0 * k.fy)) as f32,
+            );
+            let drawn = build_background(
+                params,
+                pose,
+                drawn.as_ref(),
+                half_fov,
+                seed,
+                &mut self.background_mesh,
+            );
+            self.background_mesh
+                .append_to(&mut self.cam, &mut self.tris, &mut self.mats);
+            drawn
+        });
         self.target.clear();
         let stats = rasterize(&self.cam, &self.tris, k, culling, &mut self.target);
         (stats, drawn)
@@ -132,7 +158,18 @@ impl Renderer {
             .scene
             .enabled()
             .then(|| (&cfg.scene, stage_seed(spec.seed, SCENE_STAGE)));
-        self.draw(source, &spec.pose(), scene, &cfg.intrinsics, culling)
+        let background = match &cfg.look {
+            Look::Biwi => None,
+            Look::Scene(p) => Some((p, stage_seed(spec.seed, BACKGROUND_STAGE))),
+        };
+        self.draw(
+            source,
+            &spec.pose(),
+            scene,
+            background,
+            &cfg.intrinsics,
+            culling,
+        )
     }
 }
 
@@ -184,7 +221,7 @@ pub fn render_pose(
 ) -> DepthImage {
     let mut r = Renderer::with_size(k.width, k.height);
     source.vertices(identity, &[], &mut r.head);
-    r.draw(source, pose, None, k, Culling::BackFaces);
+    r.draw(source, pose, None, None, k, Culling::BackFaces);
     r.sense(k, sensor, seed).0
 }
 
@@ -200,9 +237,7 @@ pub fn render_frame(cfg: &GenConfig, source: &HeadSource, id: u64, r: &mut Rende
         exr: cfg.exr.then(|| file.replace(".png", ".exr")),
         seed: spec.seed,
         sensor,
-        scene: drawn.map_or(serde_json::Value::Null, |d| {
-            serde_json::to_value(d).expect("scene serialises")
-        }),
+        scene: scene_record(drawn.as_ref(), r.background.as_ref()),
         expressions: spec
             .expressions
             .iter()
@@ -222,4 +257,24 @@ pub fn render_frame(cfg: &GenConfig, source: &HeadSource, id: u64, r: &mut Rende
         depth,
         ideal,
     }
+}
+
+/// The label's `scene` record: what the scene drew, plus the background under `background`.
+fn scene_record(
+    drawn: Option<&SceneDrawn>,
+    background: Option<&BackgroundDrawn>,
+) -> serde_json::Value {
+    let mut v = drawn.map_or(serde_json::Value::Null, |d| {
+        serde_json::to_value(d).expect("scene serialises")
+    });
+    if let Some(b) = background {
+        let b = serde_json::to_value(b).expect("background serialises");
+        match &mut v {
+            serde_json::Value::Object(m) => {
+                m.insert("background".into(), b);
+            }
+            _ => v = serde_json::json!({ "background": b }),
+        }
+    }
+    v
 }

@@ -1,5 +1,6 @@
 //! The synthetic depth-data generator: head meshes rendered at sampled poses through a
 //! Kinect-style sensor model into labelled datasets.
+pub mod background;
 pub mod bench;
 pub mod config;
 pub mod default_head;

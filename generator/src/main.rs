@@ -5,12 +5,13 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
+use headgen::background::Look;
 use headgen::bench::{Stage, measure};
 use headgen::config::GenConfig;
 use headgen::head::{ExpressionSampling, HeadSource};
 use headgen::sample::{Placement, PoseDistribution, Range};
 use headgen::scene::SceneParams;
-use headgen::sensor::{KinectV1, Sensor};
+use headgen::sensor::Sensor;
 use headgen::writer::{Shard, generate};
 use headpose_core::CameraPreset;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -77,10 +78,13 @@ struct SceneArgs {
     /// (FaceXModel/ or its parent), or one .obj/.gltf/.glb file (cm, +Y up, facing +Z).
     #[arg(long, default_value = "default", env = "HEADPOSE_MESHES")]
     meshes: String,
-    /// Camera: kinect-v1 (Biwi), ict3dhp, kinect-v2, or custom:fx,fy,cx,cy,width,height.
-    #[arg(long, default_value = "kinect-v1")]
-    camera: CameraPreset,
-    /// Sensor model: kinect-v1, kinect-v1-random (per-frame domain randomisation), or clean.
+    /// Camera: kinect-v1 (Biwi), ict3dhp, kinect-v2, or custom:fx,fy,cx,cy,width,height
+    /// [default: kinect-v1; kinect-v2 with --sensor kinect-v2].
+    #[arg(long)]
+    camera: Option<CameraPreset>,
+    /// Sensor model: kinect-v1 (structured light, Biwi's), kinect-v2 (time of flight; camera
+    /// kinect-v2 unless --camera says otherwise), either with -random (every parameter drawn per
+    /// frame from its randomisation range), or clean.
     #[arg(long, default_value = "kinect-v1")]
     sensor: String,
     /// Shorthand for --sensor clean: the ideal depth, no sensor effects.
@@ -88,7 +92,7 @@ struct SceneArgs {
     clean: bool,
     /// Override a Kinect parameter, NAME=VALUE or NAME=MIN..MAX (repeatable), e.g.
     /// --sensor-set noise_k=0.4 --sensor-set dropout_eye=0..0.1. Names are the fields of
-    /// `sensor` in config.json.
+    /// `sensor` in config.json (an unknown name lists the known ones).
     #[arg(long = "sensor-set", value_name = "NAME=VALUE")]
     sensor_set: Vec<String>,
     /// Identity numbers to draw from, START..END (END exclusive). Identity N is the same person
@@ -128,6 +132,10 @@ struct SceneArgs {
     /// Probability per frame of an accessory or occluder (glasses, a hand or a phone).
     #[arg(long, default_value_t = 0.0)]
     accessories: f32,
+    /// Dataset look: biwi (the person only, background 0) or scene (a wall at 1.5-3.5 m, a seat
+    /// back, furniture, all sensed and kept in the frame).
+    #[arg(long, default_value = "biwi")]
+    look: String,
 }
 
 #[derive(Debug, Args)]
@@ -232,26 +240,29 @@ fn build_config(
     seed: u64,
     exr: bool,
 ) -> Result<(GenConfig, HeadSource)> {
-    let mut sensor = match (scene.clean, scene.sensor.as_str()) {
-        (true, _) | (_, "clean") => Sensor::Clean,
-        (_, "kinect-v1") => Sensor::KinectV1(Box::default()),
-        (_, "kinect-v1-random") => Sensor::KinectV1(Box::new(KinectV1::randomised())),
-        (_, other) => bail!("--sensor `{other}`: expected kinect-v1, kinect-v1-random or clean"),
-    };
-    if let Sensor::KinectV1(p) = &mut sensor {
-        for kv in &scene.sensor_set {
-            p.set(kv)
-                .map_err(|e| anyhow::anyhow!("--sensor-set `{kv}`: {e}"))?;
-        }
-    } else if !scene.sensor_set.is_empty() {
-        bail!("--sensor-set needs a Kinect sensor model, not --clean");
+    let name = if scene.clean { "clean" } else { &scene.sensor };
+    let mut sensor = Sensor::named(name)
+        .with_context(|| format!("--sensor `{name}`: expected {}", Sensor::NAMES.join(", ")))?;
+    if sensor == Sensor::Clean && !scene.sensor_set.is_empty() {
+        bail!("--sensor-set needs a Kinect sensor model, not clean");
     }
+    for kv in &scene.sensor_set {
+        sensor
+            .set(kv)
+            .map_err(|e| anyhow::anyhow!("--sensor-set `{kv}`: {e}"))?;
+    }
+    let look = Look::named(&scene.look)
+        .with_context(|| format!("--look `{}`: expected biwi or scene", scene.look))?;
     let poses = PoseDistribution::named(&scene.poses, scene.pitch, scene.yaw, scene.roll)
         .with_context(|| format!("--poses `{}`: expected uniform or biwi", scene.poses))?;
     if scene.distance.min < 300.0 {
         bail!("--distance must stay above 300 mm (the Kinect sees nothing nearer)");
     }
-    let intrinsics = scene.camera.intrinsics();
+    let camera = scene.camera.unwrap_or(match sensor {
+        Sensor::KinectV2(_) => CameraPreset::KinectV2,
+        _ => CameraPreset::KinectV1,
+    });
+    let intrinsics = camera.intrinsics();
     let mut identities = parse_identities(&scene.identities)?;
     let static_mesh = scene.meshes != "default" && !std::path::Path::new(&scene.meshes).is_dir();
     if static_mesh {
@@ -262,7 +273,7 @@ fn build_config(
     let cfg = GenConfig {
         count,
         seed,
-        camera: scene.camera,
+        camera,
         intrinsics,
         meshes: scene.meshes.clone(),
         identities: [identities.start, identities.end],
@@ -285,6 +296,7 @@ fn build_config(
             accessories: scene.accessories.clamp(0.0, 1.0),
             ..SceneParams::default()
         },
+        look,
     };
     Ok((cfg, source))
 }

@@ -10,6 +10,7 @@ use glam::Vec3;
 use headpose_core::{DepthImage, Intrinsics};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
 use crate::mesh::Material;
@@ -31,6 +32,8 @@ pub enum Sensor {
     Clean,
     /// Kinect v1 structured light (Biwi's sensor).
     KinectV1(Box<KinectV1>),
+    /// Kinect v2 time of flight (flying pixels, 1 mm steps, amplitude-dependent noise).
+    KinectV2(Box<KinectV2>),
 }
 
 impl Sensor {
@@ -38,7 +41,106 @@ impl Sensor {
         match self {
             Sensor::Clean => "clean",
             Sensor::KinectV1(_) => "kinect-v1",
+            Sensor::KinectV2(_) => "kinect-v2",
         }
+    }
+
+    /// A sensor by its `--sensor` name: `clean`, `kinect-v1`, `kinect-v2`, or either Kinect with
+    /// `-random` (every parameter drawn per frame from its randomisation range).
+    pub fn named(name: &str) -> Option<Sensor> {
+        Some(match name {
+            "clean" => Sensor::Clean,
+            "kinect-v1" => Sensor::KinectV1(Box::default()),
+            "kinect-v1-random" => Sensor::KinectV1(Box::new(KinectV1::randomised())),
+            "kinect-v2" => Sensor::KinectV2(Box::default()),
+            "kinect-v2-random" => Sensor::KinectV2(Box::new(KinectV2::randomised())),
+            _ => None?,
+        })
+    }
+
+    /// The names [`Sensor::named`] accepts.
+    pub const NAMES: [&'static str; 5] = [
+        "kinect-v1",
+        "kinect-v1-random",
+        "kinect-v2",
+        "kinect-v2-random",
+        "clean",
+    ];
+
+    /// Set one parameter, `NAME=VALUE` or `NAME=MIN..MAX` (the config.json field names).
+    pub fn set(&mut self, assignment: &str) -> Result<(), String> {
+        match self {
+            Sensor::Clean => Err("the clean sensor has no parameters".into()),
+            Sensor::KinectV1(p) => set_param(p.as_mut(), assignment),
+            Sensor::KinectV2(p) => set_param(p.as_mut(), assignment),
+        }
+    }
+}
+
+/// Set one field of a sensor's parameter struct from `name=value` or `name=min..max` (its JSON
+/// field names; ranges take either form, plain numbers the first). The one override mechanism of
+/// every sensor model.
+pub fn set_param<T: Serialize + DeserializeOwned>(
+    params: &mut T,
+    assignment: &str,
+) -> Result<(), String> {
+    let (name, value) = assignment
+        .split_once('=')
+        .ok_or_else(|| "expected NAME=VALUE".to_string())?;
+    let mut json = serde_json::to_value(&*params).map_err(|e| e.to_string())?;
+    let obj = json
+        .as_object_mut()
+        .ok_or_else(|| "parameters are not a struct".to_string())?;
+    let mut names: Vec<String> = obj.keys().cloned().collect();
+    names.sort();
+    let slot = obj
+        .get_mut(name.trim())
+        .ok_or_else(|| format!("unknown parameter `{name}`; known: {}", names.join(", ")))?;
+    *slot = if slot.is_object() {
+        let r: Range = value.parse()?;
+        serde_json::to_value(r).map_err(|e| e.to_string())?
+    } else if slot.is_u64() {
+        let v: u64 = value
+            .trim()
+            .parse()
+            .map_err(|_| format!("`{value}` is not a whole number"))?;
+        serde_json::json!(v)
+    } else {
+        let v: f64 = value
+            .trim()
+            .parse()
+            .ok()
+            .filter(|v: &f64| v.is_finite())
+            .ok_or_else(|| format!("`{value}` is not a number"))?;
+        serde_json::json!(v)
+    };
+    *params = serde_json::from_value(json).map_err(|e| format!("`{value}`: {e}"))?;
+    Ok(())
+}
+
+/// Material blob dropout, shared by the Kinect models: seed probability per pixel by material,
+/// each seed grown to a random connected blob of lognormal size.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BlobDropout {
+    pub dropout_hair: Range,
+    pub dropout_eye: Range,
+    pub dropout_glasses: Range,
+    pub dropout_skin: Range,
+    /// Blob size (px): lognormal with this median and log-sd, clipped to `blob_max_px`.
+    pub blob_median_px: f64,
+    pub blob_log_sd: f64,
+    pub blob_max_px: u32,
+}
+
+impl BlobDropout {
+    /// Seed probabilities for skin, eye, hair, glasses.
+    fn draw<R: rand::Rng>(&self, rng: &mut R) -> [f64; 4] {
+        [
+            self.dropout_skin.sample(rng),
+            self.dropout_eye.sample(rng),
+            self.dropout_hair.sample(rng),
+            self.dropout_glasses.sample(rng),
+        ]
     }
 }
 
@@ -61,15 +163,9 @@ pub struct KinectV1 {
     /// Grazing-angle dropout: probability 0 below `angle_start_deg`, 1 at `angle_end_deg`.
     pub angle_start_deg: Range,
     pub angle_end_deg: Range,
-    /// Blob dropout seed probability per pixel, by material.
-    pub dropout_hair: Range,
-    pub dropout_eye: Range,
-    pub dropout_glasses: Range,
-    pub dropout_skin: Range,
-    /// Blob size (px): lognormal with this median and log-sd, clipped to `blob_max_px`.
-    pub blob_median_px: f64,
-    pub blob_log_sd: f64,
-    pub blob_max_px: u32,
+    /// Blob dropout by material (stage 7).
+    #[serde(flatten)]
+    pub blobs: BlobDropout,
     /// Nearest valid depth (mm).
     pub z_min_mm: Range,
     /// Depth of the background wall seen (and then removed) around the person, mm.
@@ -94,13 +190,15 @@ impl Default for KinectV1 {
             window_spread_k: v(16.0),
             angle_start_deg: v(78.0),
             angle_end_deg: v(89.0),
-            dropout_hair: v(0.01),
-            dropout_eye: v(0.02),
-            dropout_glasses: v(0.6),
-            dropout_skin: v(0.0005),
-            blob_median_px: 3.0,
-            blob_log_sd: 1.3,
-            blob_max_px: 160,
+            blobs: BlobDropout {
+                dropout_hair: v(0.01),
+                dropout_eye: v(0.02),
+                dropout_glasses: v(0.6),
+                dropout_skin: v(0.0005),
+                blob_median_px: 3.0,
+                blob_log_sd: 1.3,
+                blob_max_px: 160,
+            },
             z_min_mm: v(500.0),
             wall_mm: Range::new(1500.0, 3500.0),
         }
@@ -119,38 +217,16 @@ impl KinectV1 {
             window_spread_k: Range::new(4.0, 16.0),
             angle_start_deg: Range::new(60.0, 72.0),
             angle_end_deg: Range::new(80.0, 88.0),
-            dropout_hair: Range::new(0.0, 0.05),
-            dropout_eye: Range::new(0.0, 0.3),
-            dropout_glasses: Range::new(0.2, 1.0),
-            dropout_skin: Range::new(0.0, 0.002),
+            blobs: BlobDropout {
+                dropout_hair: Range::new(0.0, 0.05),
+                dropout_eye: Range::new(0.0, 0.3),
+                dropout_glasses: Range::new(0.2, 1.0),
+                dropout_skin: Range::new(0.0, 0.002),
+                ..KinectV1::default().blobs
+            },
             z_min_mm: Range::new(450.0, 550.0),
             ..KinectV1::default()
         }
-    }
-
-    /// Set one parameter from `name=value` or `name=min..max` (the config.json field names).
-    pub fn set(&mut self, assignment: &str) -> Result<(), String> {
-        let (name, value) = assignment
-            .split_once('=')
-            .ok_or_else(|| "expected NAME=VALUE".to_string())?;
-        let mut json = serde_json::to_value(&*self).expect("parameters serialise");
-        let obj = json.as_object_mut().expect("a struct");
-        let names: Vec<String> = obj.keys().cloned().collect();
-        let slot = obj
-            .get_mut(name.trim())
-            .ok_or_else(|| format!("unknown parameter `{name}`; known: {}", names.join(", ")))?;
-        *slot = if slot.is_object() {
-            let r: Range = value.parse()?;
-            serde_json::to_value(r).expect("range serialises")
-        } else {
-            let v: f64 = value
-                .trim()
-                .parse()
-                .map_err(|_| format!("`{value}` is not a number"))?;
-            serde_json::json!(v)
-        };
-        *self = serde_json::from_value(json).map_err(|e| format!("`{value}`: {e}"))?;
-        Ok(())
     }
 
     fn draw(&self, seed: u64) -> KinectV1Drawn {
@@ -164,12 +240,7 @@ impl KinectV1 {
             window_spread_k: self.window_spread_k.sample(&mut rng),
             angle_start_deg: self.angle_start_deg.sample(&mut rng),
             angle_end_deg: self.angle_end_deg.sample(&mut rng),
-            dropout: [
-                self.dropout_skin.sample(&mut rng),
-                self.dropout_eye.sample(&mut rng),
-                self.dropout_hair.sample(&mut rng),
-                self.dropout_glasses.sample(&mut rng),
-            ],
+            dropout: self.blobs.draw(&mut rng),
             z_min_mm: self.z_min_mm.sample(&mut rng),
             wall_mm: self.wall_mm.sample(&mut rng),
         }
@@ -193,6 +264,207 @@ pub struct KinectV1Drawn {
     pub wall_mm: f64,
 }
 
+/// Kinect v2 (time of flight) parameters, each a per-frame range like [`KinectV1`]'s. There is no
+/// projector shadow and no disparity table: depth is measured per pixel from the phase of the
+/// returned light, so the errors are mixed ("flying") pixels across depth edges, noise that
+/// grows with depth and with falling signal (dark materials, grazing angles), multipath bias in
+/// concave places, and dropouts where the signal is too weak. Output is whole millimetres.
+///
+/// The defaults are commonly quoted Kinect v2 figures (kinect.md 1.6, [SLK], [WS]: about 1-2 mm
+/// noise at 1 m, 0.5-4.5 m range), not fitted to real v2 frames (none are available here).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct KinectV2 {
+    /// Depth noise standard deviation (mm) `noise_base_mm + noise_per_m_mm * z[m]` for a frontal
+    /// surface of reflectivity 0.5, divided by the square root of the relative signal
+    /// (reflectivity / 0.5 * cos(incidence)), at most 5 times larger.
+    pub noise_base_mm: Range,
+    pub noise_per_m_mm: Range,
+    /// Spatial correlation of the noise (px; 0 = independent pixels).
+    pub noise_corr_px: Range,
+    /// Infrared reflectivity (0..1) by material; "other" covers the background and accessories.
+    pub reflect_skin: Range,
+    pub reflect_hair: Range,
+    pub reflect_eye: Range,
+    pub reflect_glasses: Range,
+    pub reflect_cloth: Range,
+    pub reflect_other: Range,
+    /// Weak-signal dropout: the signal is reflectivity * cos(incidence) / z[m]^2; a pixel is lost
+    /// with probability 1 below `amp_drop_lo`, falling linearly to 0 at `amp_drop_hi`.
+    pub amp_drop_lo: Range,
+    pub amp_drop_hi: Range,
+    /// Flying pixels: a pixel whose 4-neighbour differs by more than `flying_step_mm` mixes the two
+    /// returns with probability `flying_prob` (a share up to `flying_max_mix` of the other side,
+    /// weighted by signal); the sensor's own edge filter removes a share `flying_invalid` of them.
+    pub flying_step_mm: Range,
+    pub flying_prob: Range,
+    pub flying_max_mix: Range,
+    pub flying_invalid: Range,
+    /// Multipath: depth bias `multipath_gain * max(0, z - mean z)` over a `multipath_window_px`
+    /// window of surface pixels (concave places read too far), capped at `multipath_max_mm`; a
+    /// pixel at the cap is lost with probability `multipath_drop` (less in proportion below it).
+    pub multipath_gain: Range,
+    pub multipath_max_mm: Range,
+    pub multipath_window_px: u32,
+    pub multipath_drop: Range,
+    /// Blob dropout by material.
+    #[serde(flatten)]
+    pub blobs: BlobDropout,
+    /// Valid depth range (mm).
+    pub z_min_mm: Range,
+    pub z_max_mm: Range,
+    /// Depth of the background wall seen around the person (mm); pixels mixing with it are kept
+    /// only if they read at least `cut_margin_mm` nearer than it (a depth-threshold cut).
+    pub wall_mm: Range,
+    pub cut_margin_mm: f64,
+}
+
+impl Default for KinectV2 {
+    fn default() -> Self {
+        let v = |x: f64| Range::new(x, x);
+        KinectV2 {
+            noise_base_mm: v(0.5),
+            noise_per_m_mm: v(1.0),
+            noise_corr_px: v(0.0),
+            reflect_skin: v(0.5),
+            reflect_hair: v(0.15),
+            reflect_eye: v(0.4),
+            reflect_glasses: v(0.1),
+            reflect_cloth: v(0.4),
+            reflect_other: v(0.6),
+            amp_drop_lo: v(0.01),
+            amp_drop_hi: v(0.03),
+            flying_step_mm: v(30.0),
+            flying_prob: v(0.7),
+            flying_max_mix: v(0.5),
+            flying_invalid: v(0.3),
+            multipath_gain: v(0.05),
+            multipath_max_mm: v(10.0),
+            multipath_window_px: 15,
+            multipath_drop: v(0.2),
+            blobs: BlobDropout {
+                dropout_hair: v(0.002),
+                dropout_eye: v(0.005),
+                dropout_glasses: v(0.3),
+                dropout_skin: v(0.0),
+                blob_median_px: 3.0,
+                blob_log_sd: 1.0,
+                blob_max_px: 100,
+            },
+            z_min_mm: v(500.0),
+            z_max_mm: v(4500.0),
+            wall_mm: Range::new(1500.0, 3500.0),
+            cut_margin_mm: 100.0,
+        }
+    }
+}
+
+impl KinectV2 {
+    /// Domain-randomisation ranges around the defaults.
+    pub fn randomised() -> Self {
+        KinectV2 {
+            noise_base_mm: Range::new(0.3, 1.0),
+            noise_per_m_mm: Range::new(0.5, 2.0),
+            noise_corr_px: Range::new(0.0, 1.0),
+            reflect_skin: Range::new(0.35, 0.65),
+            reflect_hair: Range::new(0.05, 0.4),
+            reflect_eye: Range::new(0.25, 0.5),
+            reflect_glasses: Range::new(0.02, 0.3),
+            reflect_cloth: Range::new(0.1, 0.8),
+            reflect_other: Range::new(0.3, 0.9),
+            amp_drop_lo: Range::new(0.005, 0.02),
+            amp_drop_hi: Range::new(0.02, 0.05),
+            flying_step_mm: Range::new(20.0, 60.0),
+            flying_prob: Range::new(0.4, 1.0),
+            flying_max_mix: Range::new(0.3, 0.5),
+            flying_invalid: Range::new(0.0, 0.6),
+            multipath_gain: Range::new(0.0, 0.1),
+            multipath_max_mm: Range::new(5.0, 20.0),
+            multipath_drop: Range::new(0.0, 0.5),
+            blobs: BlobDropout {
+                dropout_hair: Range::new(0.0, 0.01),
+                dropout_eye: Range::new(0.0, 0.02),
+                dropout_glasses: Range::new(0.1, 0.8),
+                dropout_skin: Range::new(0.0, 0.0005),
+                ..KinectV2::default().blobs
+            },
+            z_min_mm: Range::new(450.0, 550.0),
+            z_max_mm: Range::new(4000.0, 4500.0),
+            ..KinectV2::default()
+        }
+    }
+
+    fn draw(&self, seed: u64) -> KinectV2Drawn {
+        let mut rng = ChaCha8Rng::seed_from_u64(stage_seed(seed, 0));
+        let mut s = |r: &Range| r.sample(&mut rng);
+        let noise_base_mm = s(&self.noise_base_mm);
+        let noise_per_m_mm = s(&self.noise_per_m_mm);
+        let noise_corr_px = s(&self.noise_corr_px);
+        let reflect = [
+            s(&self.reflect_skin),
+            s(&self.reflect_eye),
+            s(&self.reflect_hair),
+            s(&self.reflect_glasses),
+            s(&self.reflect_cloth),
+            s(&self.reflect_other),
+        ];
+        let amp_drop_lo = s(&self.amp_drop_lo);
+        let amp_drop_hi = s(&self.amp_drop_hi).max(amp_drop_lo);
+        let flying_step_mm = s(&self.flying_step_mm);
+        let flying_prob = s(&self.flying_prob);
+        let flying_max_mix = s(&self.flying_max_mix);
+        let flying_invalid = s(&self.flying_invalid);
+        let multipath_gain = s(&self.multipath_gain);
+        let multipath_max_mm = s(&self.multipath_max_mm);
+        let multipath_drop = s(&self.multipath_drop);
+        let z_min_mm = s(&self.z_min_mm);
+        let z_max_mm = s(&self.z_max_mm);
+        let wall_mm = s(&self.wall_mm);
+        KinectV2Drawn {
+            noise_base_mm,
+            noise_per_m_mm,
+            noise_corr_px,
+            reflect,
+            amp_drop_lo,
+            amp_drop_hi,
+            flying_step_mm,
+            flying_prob,
+            flying_max_mix,
+            flying_invalid,
+            multipath_gain,
+            multipath_max_mm,
+            multipath_drop,
+            dropout: self.blobs.draw(&mut rng),
+            z_min_mm,
+            z_max_mm,
+            wall_mm,
+        }
+    }
+}
+
+/// The Kinect v2 values of one frame, recorded in its label.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct KinectV2Drawn {
+    pub noise_base_mm: f64,
+    pub noise_per_m_mm: f64,
+    pub noise_corr_px: f64,
+    /// Reflectivity of skin, eye, hair, glasses, cloth, other.
+    pub reflect: [f64; 6],
+    pub amp_drop_lo: f64,
+    pub amp_drop_hi: f64,
+    pub flying_step_mm: f64,
+    pub flying_prob: f64,
+    pub flying_max_mix: f64,
+    pub flying_invalid: f64,
+    pub multipath_gain: f64,
+    pub multipath_max_mm: f64,
+    pub multipath_drop: f64,
+    /// Blob seed probabilities for skin, eye, hair, glasses.
+    pub dropout: [f64; 4],
+    pub z_min_mm: f64,
+    pub z_max_mm: f64,
+    pub wall_mm: f64,
+}
+
 /// What the sensor sees of the scene: the render plus the geometry needed for normals and materials.
 #[derive(Debug, Clone, Copy)]
 pub struct SceneView<'a> {
@@ -211,6 +483,14 @@ pub fn sense(sensor: &Sensor, view: &SceneView, seed: u64) -> (DepthImage, serde
         Sensor::KinectV1(p) => {
             let drawn = p.draw(seed);
             let img = kinect_v1(view, p, &drawn, seed);
+            (
+                img,
+                serde_json::to_value(drawn).expect("plain numbers serialise"),
+            )
+        }
+        Sensor::KinectV2(p) => {
+            let drawn = p.draw(seed);
+            let img = kinect_v2(view, p, &drawn, seed);
             (
                 img,
                 serde_json::to_value(drawn).expect("plain numbers serialise"),
@@ -256,7 +536,9 @@ const INVALID: f32 = f32::NEG_INFINITY;
 /// Raw-disparity difference between neighbours that counts as a depth step (about 14 mm at 0.9 m;
 /// a surface would need to be steeper than about 84 degrees to reach it continuously).
 const STEP_K: f32 = 6.0;
-const PERSON: u8 = 1;
+/// Owner of a pixel: a rendered surface (kept), or the implicit wall behind it (sensed, then
+/// removed at stage 10).
+const SURFACE: u8 = 1;
 const WALL: u8 = 0;
 
 /// A small, fast, portable generator (wyrand) for the per-pixel draws; ChaCha is kept for
@@ -349,7 +631,7 @@ fn kinect_v1(view: &SceneView, p: &KinectV1, d: &KinectV1Drawn, seed: u64) -> De
                 (d.wall_mm as f32, wall_k)
             } else {
                 let zi = t.depth_at(gi);
-                owner[li] = PERSON;
+                owner[li] = SURFACE;
                 let nrm = triangle_normal(view.verts_cam, &view.triangles[tri as usize]);
                 let ray = Vec3::new((gx as f32 - cx) / fx, (gy as f32 - cy) / fy, 1.0);
                 cos_t[li] = (-nrm.dot(ray) / ray.length()).clamp(0.0, 1.0);
@@ -414,7 +696,7 @@ fn kinect_v1(view: &SceneView, p: &KinectV1, d: &KinectV1Drawn, seed: u64) -> De
             continue;
         }
         let mut g = 1.0;
-        if owner[li] == PERSON {
+        if owner[li] == SURFACE {
             let zm = z[li] * 1e-3;
             let base = 0.0012 + 0.0019 * (zm - 0.4) * (zm - 0.4);
             g += angle_noise_term(cos_t[li]) / (zm.sqrt() * base);
@@ -424,7 +706,7 @@ fn kinect_v1(view: &SceneView, p: &KinectV1, d: &KinectV1Drawn, seed: u64) -> De
 
     // Stage 5: window validity (edge erosion). A correlation window fails when too many of its
     // pixels are invalid, or when it straddles a depth discontinuity and the pixel is on the far
-    // side of it. Only true steps count (neighbours more than `STEP_K` raw units apart, not steep
+    // side of it (raw shift k grows with depth: far pixels have the larger k). Only true steps count (neighbours more than `STEP_K` raw units apart, not steep
     // but continuous surfaces such as the side of a nose), and only far pixels to the left of a
     // near edge, where the projector shadow already starts: Biwi's right-hand edges of near
     // surfaces are direct steps with no gap (kinect.md Part 4), so the block matcher keeps the
@@ -440,29 +722,24 @@ fn kinect_v1(view: &SceneView, p: &KinectV1, d: &KinectV1Drawn, seed: u64) -> De
             if kv == INVALID {
                 continue;
             }
-            let mut step = false;
-            if x > 0 && k[li - 1] > INVALID && kv - k[li - 1] > STEP_K {
-                step = true;
-            }
-            if x + 1 < r.w && k[li + 1] > INVALID && kv - k[li + 1] > STEP_K {
-                step = true;
-            }
-            if y > 0 && k[li - r.w] > INVALID && kv - k[li - r.w] > STEP_K {
-                step = true;
-            }
-            if y + 1 < r.h && k[li + r.w] > INVALID && kv - k[li + r.w] > STEP_K {
-                step = true;
-            }
+            // The near side of a step: a valid neighbour farther by more than `STEP_K`.
+            let farther = |j: usize| k[j] > INVALID && k[j] - kv > STEP_K;
+            let step = (x > 0 && farther(li - 1))
+                || (x + 1 < r.w && farther(li + 1))
+                || (y > 0 && farther(li - r.w))
+                || (y + 1 < r.h && farther(li + r.w));
             if step {
-                near_edge[li] = kv;
+                // Negated, so the window maximum below finds the nearest edge (smallest k).
+                near_edge[li] = -kv;
             }
         }
     }
-    let kmax = window_max_right(&r, &near_edge, win);
+    // Minus the smallest near-edge k within reach on the right (-inf where there is none).
+    let neg_kmin = window_max_right(&r, &near_edge, win);
     let (share_lim, spread_lim) = (d.window_invalid_share as f32, d.window_spread_k as f32);
     let mut dropped = vec![false; n];
     for li in 0..n {
-        if valid[li] && (invalid_share[li] > share_lim || kmax[li] - k[li] > spread_lim) {
+        if valid[li] && (invalid_share[li] > share_lim || k[li] + neg_kmin[li] > spread_lim) {
             dropped[li] = true;
         }
     }
@@ -476,7 +753,7 @@ fn kinect_v1(view: &SceneView, p: &KinectV1, d: &KinectV1Drawn, seed: u64) -> De
     let cos_a0 = a0.cos();
     let mut seeds = Vec::new();
     for li in 0..n {
-        if owner[li] != PERSON || !valid[li] || cos_t[li] >= cos_a0 {
+        if owner[li] != SURFACE || !valid[li] || cos_t[li] >= cos_a0 {
             continue;
         }
         let pr = ((cos_t[li].acos() - a0) / (a1 - a0).max(1e-3)).clamp(0.0, 1.0);
@@ -496,10 +773,289 @@ fn kinect_v1(view: &SceneView, p: &KinectV1, d: &KinectV1Drawn, seed: u64) -> De
     // Stage 7: material blob dropout: seeds by material, each grown to a random connected blob of
     // lognormal size.
     let mut rng = FastRng::new(stage_seed(seed, 7));
-    let thresholds = d.dropout.map(|v| v as f32);
+    grow_blobs(
+        &r,
+        &owner,
+        &mat,
+        &p.blobs,
+        d.dropout,
+        &mut rng,
+        &mut dropped,
+    );
+
+    // Stages 8-10: quantise on the table, range limit, background removal.
+    for y in 0..r.h {
+        let row = (y + r.y0) * iw + r.x0;
+        for x in 0..r.w {
+            let li = y * r.w + x;
+            if owner[li] != SURFACE || !valid[li] || dropped[li] || (z[li] as f64) < d.z_min_mm {
+                continue;
+            }
+            if let Some(zq) = kinect_table_depth(k[li].round() as i32) {
+                out.data[row + x] = zq;
+            }
+        }
+    }
+    out
+}
+
+/// Index of a material in [`KinectV2Drawn::reflect`].
+fn reflect_index(m: Material) -> usize {
+    match m {
+        Material::Skin => 0,
+        Material::Eye => 1,
+        Material::Hair => 2,
+        Material::Glasses => 3,
+        Material::Cloth => 4,
+        Material::Other => 5,
+    }
+}
+
+/// Kinect v2 time of flight: stage 0 surfaces (as Kinect v1's), 1 flying pixels, 2 multipath
+/// bias and its dropout, 3 noise, 4 weak-signal dropout, 5 material blobs, 6 whole millimetres,
+/// range and the depth cut of the background wall. Stage `s` draws from `stage_seed(seed, 10 + s)`
+/// (blobs from 17), so no stream is shared with Kinect v1's.
+fn kinect_v2(view: &SceneView, p: &KinectV2, d: &KinectV2Drawn, seed: u64) -> DepthImage {
+    let t = view.target;
+    let (iw, ih) = (t.width as usize, t.height as usize);
+    let mut out = DepthImage::new(t.width, t.height);
+    let Some((bx0, by0, bx1, by1)) = t.bounds() else {
+        return out;
+    };
+    let margin = p.multipath_window_px as usize / 2 + 2;
+    let x0 = (bx0 as usize).saturating_sub(margin);
+    let y0 = (by0 as usize).saturating_sub(margin);
+    let x1 = (bx1 as usize + margin).min(iw - 1);
+    let y1 = (by1 as usize + margin).min(ih - 1);
+    let r = Region {
+        x0,
+        y0,
+        w: x1 - x0 + 1,
+        h: y1 - y0 + 1,
+    };
+    let n = r.len();
+    let (fx, fy, cx, cy) = (
+        view.k.fx as f32,
+        view.k.fy as f32,
+        view.k.cx as f32,
+        view.k.cy as f32,
+    );
+
+    // Stage 0: depth, owner, incidence cosine, material and reflectivity per pixel.
+    let wall = d.wall_mm as f32;
+    let mut z = vec![wall; n];
+    let mut owner = vec![WALL; n];
+    let mut cos_t = vec![1f32; n];
+    let mut mat = vec![Material::Other; n];
+    for y in 0..r.h {
+        let gy = y + r.y0;
+        for x in 0..r.w {
+            let gx = x + r.x0;
+            let gi = gy * iw + gx;
+            let tri = t.tri[gi];
+            if tri == NO_TRIANGLE {
+                continue;
+            }
+            let li = y * r.w + x;
+            z[li] = t.depth_at(gi);
+            owner[li] = SURFACE;
+            let nrm = triangle_normal(view.verts_cam, &view.triangles[tri as usize]);
+            let ray = Vec3::new((gx as f32 - cx) / fx, (gy as f32 - cy) / fy, 1.0);
+            cos_t[li] = (-nrm.dot(ray) / ray.length()).clamp(0.0, 1.0);
+            mat[li] = view.materials[tri as usize];
+        }
+    }
+    let rho: Vec<f32> = mat
+        .iter()
+        .map(|&m| d.reflect[reflect_index(m)] as f32)
+        .collect();
+
+    // Stage 1: flying pixels. Across a depth step a pixel's footprint sees both surfaces and the
+    // phase mixes the two returns, weighted by their signal (reflectivity / z^2): the reading
+    // lands between them. `with_wall`: the reading involves the background wall; `seen`: it
+    // involves a rendered surface.
+    let mut rng = FastRng::new(stage_seed(seed, 11));
+    let mut zm = z.clone();
+    let mut with_wall: Vec<bool> = owner.iter().map(|&o| o == WALL).collect();
+    let mut seen: Vec<bool> = owner.iter().map(|&o| o == SURFACE).collect();
+    let mut dropped = vec![false; n];
+    let step = d.flying_step_mm as f32;
+    let (fly_p, fly_mix, fly_inv) = (
+        d.flying_prob as f32,
+        d.flying_max_mix as f32,
+        d.flying_invalid as f32,
+    );
+    for y in 0..r.h {
+        for x in 0..r.w {
+            let li = y * r.w + x;
+            let mut best = None;
+            let mut best_dz = step;
+            let neighbours = [
+                (x > 0).then(|| li - 1),
+                (x + 1 < r.w).then(|| li + 1),
+                (y > 0).then(|| li - r.w),
+                (y + 1 < r.h).then(|| li + r.w),
+            ];
+            for j in neighbours.into_iter().flatten() {
+                let dz = (z[j] - z[li]).abs();
+                if dz > best_dz {
+                    best_dz = dz;
+                    best = Some(j);
+                }
+            }
+            let Some(j) = best else {
+                continue;
+            };
+            if rng.uniform() >= fly_p {
+                continue;
+            }
+            let share = rng.uniform() * fly_mix;
+            let a_own = (1.0 - share) * rho[li] / (z[li] * z[li]);
+            let a_other = share * rho[j] / (z[j] * z[j]);
+            if a_own + a_other > 0.0 {
+                zm[li] = (a_own * z[li] + a_other * z[j]) / (a_own + a_other);
+            }
+            with_wall[li] |= owner[j] == WALL;
+            seen[li] |= owner[j] == SURFACE;
+            if rng.uniform() < fly_inv {
+                dropped[li] = true;
+            }
+        }
+    }
+
+    // Stage 2: multipath. Light scattered from nearby surfaces arrives late, so places nearer
+    // surfaces surround (concave corners, the neck under the chin) read too far.
+    let mut rng = FastRng::new(stage_seed(seed, 12));
+    let win = p.multipath_window_px.max(1) as usize | 1;
+    let mean = box_mean(&r, &z, &owner, win);
+    let (mp_gain, mp_max, mp_drop) = (
+        d.multipath_gain as f32,
+        d.multipath_max_mm as f32,
+        d.multipath_drop as f32,
+    );
+    if mp_gain > 0.0 && mp_max > 0.0 {
+        for li in 0..n {
+            if owner[li] != SURFACE || mean[li] <= 0.0 {
+                continue;
+            }
+            let bias = (mp_gain * (z[li] - mean[li])).clamp(0.0, mp_max);
+            if bias <= 0.0 {
+                continue;
+            }
+            zm[li] += bias;
+            if rng.uniform() < mp_drop * bias / mp_max {
+                dropped[li] = true;
+            }
+        }
+    }
+
+    // Stage 3: noise, growing with depth and with falling signal.
+    let noise = correlated_noise(&r, d.noise_corr_px as f32, stage_seed(seed, 13));
+    let (nb, nz) = (d.noise_base_mm as f32, d.noise_per_m_mm as f32);
+    for li in 0..n {
+        let rel = (rho[li] / 0.5 * cos_t[li]).max(0.04);
+        zm[li] += (nb + nz * zm[li] * 1e-3) / rel.sqrt() * noise[li];
+    }
+
+    // Stage 4: weak-signal dropout (dark materials, grazing angles, distance).
+    let mut rng = FastRng::new(stage_seed(seed, 14));
+    let (lo, hi) = (d.amp_drop_lo as f32, d.amp_drop_hi as f32);
+    for li in 0..n {
+        let zz = z[li] * 1e-3;
+        let a = rho[li] * cos_t[li] / (zz * zz);
+        let pr = if a >= hi {
+            0.0
+        } else if hi > lo {
+            ((hi - a) / (hi - lo)).clamp(0.0, 1.0)
+        } else {
+            1.0
+        };
+        if pr > 0.0 && rng.uniform() < pr {
+            dropped[li] = true;
+        }
+    }
+
+    // Stage 5: material blob dropout (shared with Kinect v1).
+    let mut rng = FastRng::new(stage_seed(seed, 17));
+    grow_blobs(
+        &r,
+        &owner,
+        &mat,
+        &p.blobs,
+        d.dropout,
+        &mut rng,
+        &mut dropped,
+    );
+
+    // Stage 6: whole millimetres, range limits, and the depth cut that removes the wall.
+    let cut = wall - p.cut_margin_mm as f32;
+    let (z_lo, z_hi) = (d.z_min_mm as f32, d.z_max_mm as f32);
+    for y in 0..r.h {
+        let row = (y + r.y0) * iw + r.x0;
+        for x in 0..r.w {
+            let li = y * r.w + x;
+            if dropped[li] || !seen[li] || (with_wall[li] && zm[li] >= cut) {
+                continue;
+            }
+            let zq = zm[li].round();
+            if zq >= z_lo && zq <= z_hi && zq < 65_535.0 {
+                out.data[row + x] = zq as u16;
+            }
+        }
+    }
+    out
+}
+
+/// Mean of `z` over the surface pixels of the `win` x `win` window around each pixel (0 where
+/// the window holds none).
+fn box_mean(r: &Region, z: &[f32], owner: &[u8], win: usize) -> Vec<f32> {
+    let (w, h) = (r.w, r.h);
+    let mut sum = vec![0f64; (w + 1) * (h + 1)];
+    let mut cnt = vec![0u32; (w + 1) * (h + 1)];
+    for y in 0..h {
+        let (mut rs, mut rc) = (0f64, 0u32);
+        for x in 0..w {
+            if owner[y * w + x] == SURFACE {
+                rs += z[y * w + x] as f64;
+                rc += 1;
+            }
+            sum[(y + 1) * (w + 1) + x + 1] = sum[y * (w + 1) + x + 1] + rs;
+            cnt[(y + 1) * (w + 1) + x + 1] = cnt[y * (w + 1) + x + 1] + rc;
+        }
+    }
+    let half = win / 2;
+    let mut out = vec![0f32; w * h];
+    for y in 0..h {
+        let (ya, yb) = (y.saturating_sub(half), (y + half + 1).min(h));
+        for x in 0..w {
+            let (xa, xb) = (x.saturating_sub(half), (x + half + 1).min(w));
+            let at = |yy: usize, xx: usize| yy * (w + 1) + xx;
+            let c = cnt[at(yb, xb)] + cnt[at(ya, xa)] - cnt[at(ya, xb)] - cnt[at(yb, xa)];
+            if c > 0 {
+                let s = sum[at(yb, xb)] + sum[at(ya, xa)] - sum[at(ya, xb)] - sum[at(yb, xa)];
+                out[y * w + x] = (s / c as f64) as f32;
+            }
+        }
+    }
+    out
+}
+
+/// Material blob dropout over `r`: a seed with the probability of its material (`dropout`: skin,
+/// eye, hair, glasses) at each surface pixel, grown to a random connected blob of lognormal size.
+fn grow_blobs(
+    r: &Region,
+    owner: &[u8],
+    mat: &[Material],
+    p: &BlobDropout,
+    dropout: [f64; 4],
+    rng: &mut FastRng,
+    dropped: &mut [bool],
+) {
+    let n = r.len();
+    let thresholds = dropout.map(|v| v as f32);
     let mut stack = Vec::new();
     for li in 0..n {
-        if owner[li] != PERSON {
+        if owner[li] != SURFACE {
             continue;
         }
         let pm = match mat[li] {
@@ -541,21 +1097,6 @@ fn kinect_v1(view: &SceneView, p: &KinectV1, d: &KinectV1Drawn, seed: u64) -> De
             }
         }
     }
-
-    // Stages 8-10: quantise on the table, range limit, background removal.
-    for y in 0..r.h {
-        let row = (y + r.y0) * iw + r.x0;
-        for x in 0..r.w {
-            let li = y * r.w + x;
-            if owner[li] != PERSON || !valid[li] || dropped[li] || (z[li] as f64) < d.z_min_mm {
-                continue;
-            }
-            if let Some(zq) = kinect_table_depth(k[li].round() as i32) {
-                out.data[row + x] = zq;
-            }
-        }
-    }
-    out
 }
 
 /// The [NIL] grazing-angle term 1e-4 theta^2 / (pi/2 - theta)^2 (m, before the 1/sqrt(z)),
