@@ -74,3 +74,48 @@ pub fn measure(
         frames as f64 / t.elapsed().as_secs_f64()
     })
 }
+
+/// [`measure`] with the wgpu renderer: geometry and the sensor on `threads` CPU threads, depth
+/// on the GPU in batches of [`crate::gpu::render::DEFAULT_BATCH`] frames.
+#[cfg(feature = "wgpu")]
+pub fn measure_wgpu(
+    ctx: &crate::gpu::GpuContext,
+    cfg: &GenConfig,
+    source: &HeadSource,
+    stage: Stage,
+    frames: u64,
+    threads: usize,
+) -> Result<f64, crate::gpu::GpuError> {
+    use crate::gpu::GpuFrames;
+    use crate::gpu::render::DEFAULT_BATCH;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .expect("thread pool");
+    let ids: Vec<u64> = (0..frames).collect();
+    pool.install(|| {
+        let mut gpu = GpuFrames::with_context(ctx, cfg, DEFAULT_BATCH)?;
+        // Warm-up: one batch (pipelines, buffer growth).
+        gpu.render_only(cfg, source, &ids[..ids.len().min(DEFAULT_BATCH)])?;
+        let t = Instant::now();
+        let mut sink = 0;
+        // Sensed frames a chunk at a time, as `gen` writes them (bounded memory).
+        for chunk in ids.chunks(4 * DEFAULT_BATCH) {
+            sink += match stage {
+                Stage::Render => gpu.render_only(cfg, source, chunk)?,
+                Stage::RenderSensor => gpu
+                    .render_frames(cfg, source, chunk)?
+                    .iter()
+                    .map(|f| f.depth.data[f.depth.data.len() / 2] as usize)
+                    .sum(),
+                Stage::RenderSensorPng => gpu
+                    .render_frames(cfg, source, chunk)?
+                    .par_iter()
+                    .map(|f| f.depth.to_png_bytes(PngSpeed::Fast).len())
+                    .sum(),
+            };
+        }
+        std::hint::black_box(sink);
+        Ok(frames as f64 / t.elapsed().as_secs_f64())
+    })
+}

@@ -64,6 +64,9 @@ pub struct Renderer {
     /// Triangles and materials of the last frame: the head's, then the scene's.
     tris: Vec<[u32; 3]>,
     mats: Vec<Material>,
+    /// Rasterise on the CPU in [`Renderer::rasterize`] (the default); off, it only poses the
+    /// geometry and the caller renders `target` elsewhere (the wgpu renderer).
+    pub cpu_raster: bool,
     scene: SceneMesh,
     background_mesh: SceneMesh,
     /// The background of the last frame (`--look scene`), for its label.
@@ -82,6 +85,7 @@ impl Renderer {
             cam: Vec::new(),
             tris: Vec::new(),
             mats: Vec::new(),
+            cpu_raster: true,
             scene: SceneMesh::default(),
             background_mesh: SceneMesh::default(),
             background: None,
@@ -137,7 +141,11 @@ impl Renderer {
             drawn
         });
         self.target.clear();
-        let stats = rasterize(&self.cam, &self.tris, k, culling, &mut self.target);
+        let stats = if self.cpu_raster {
+            rasterize(&self.cam, &self.tris, k, culling, &mut self.target)
+        } else {
+            RasterStats::default()
+        };
         (stats, drawn)
     }
 
@@ -229,6 +237,19 @@ pub fn render_pose(
 pub fn render_frame(cfg: &GenConfig, source: &HeadSource, id: u64, r: &mut Renderer) -> Frame {
     let spec = FrameSpec::draw(cfg, source, id);
     let (_, drawn) = r.rasterize(cfg, source, &spec);
+    finish_frame(cfg, source, &spec, drawn, r)
+}
+
+/// Sense and label frame `spec`, whose render `r` holds (`drawn`: what its scene drew, as
+/// returned by [`Renderer::rasterize`]).
+pub fn finish_frame(
+    cfg: &GenConfig,
+    source: &HeadSource,
+    spec: &FrameSpec,
+    drawn: Option<SceneDrawn>,
+    r: &Renderer,
+) -> Frame {
+    let id = spec.id;
     let (depth, sensor) = r.sense(&cfg.intrinsics, &cfg.sensor, spec.seed);
     let ideal = cfg.exr.then(|| r.target.depth_mm());
     let pose = spec.pose();
@@ -277,4 +298,18 @@ fn scene_record(
         }
     }
     v
+}
+
+#[cfg(feature = "wgpu")]
+impl Renderer {
+    /// The last frame's geometry and its render target, borrowed apart, for the wgpu renderer.
+    pub fn gpu_parts(&mut self) -> (crate::gpu::GpuScene<'_>, &mut RenderTarget) {
+        (
+            crate::gpu::GpuScene {
+                verts: &self.cam,
+                triangles: &self.tris,
+            },
+            &mut self.target,
+        )
+    }
 }

@@ -5,6 +5,8 @@ pub mod bench;
 pub mod config;
 pub mod default_head;
 pub mod frame;
+#[cfg(feature = "wgpu")]
+pub mod gpu;
 pub mod head;
 pub mod ict;
 pub mod mesh;

@@ -12,7 +12,7 @@ use headgen::head::{ExpressionSampling, HeadSource};
 use headgen::sample::{Placement, PoseDistribution, Range};
 use headgen::scene::SceneParams;
 use headgen::sensor::Sensor;
-use headgen::writer::{Shard, generate};
+use headgen::writer::{FrameRenderer, Shard, generate_with};
 use headpose_core::CameraPreset;
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -159,6 +159,10 @@ struct GenArgs {
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
+    /// Renderer: cpu (the z-buffer rasteriser) or wgpu (off-screen on the GPU, in batches; the
+    /// sensor model still runs on the CPU). The frames agree but for edge pixels (README).
+    #[arg(long, value_enum, default_value_t = RendererArg::Cpu)]
+    renderer: RendererArg,
     /// No progress bar.
     #[arg(long, short)]
     quiet: bool,
@@ -177,6 +181,9 @@ struct BenchArgs {
     /// Also sweep triangle count (default head at several grid sizes) and resolution.
     #[arg(long)]
     sweep: bool,
+    /// Renderers to measure, comma separated: cpu, wgpu.
+    #[arg(long, value_enum, default_value = "cpu", value_delimiter = ',')]
+    renderer: Vec<RendererArg>,
     #[command(flatten)]
     scene: SceneArgs,
 }
@@ -317,6 +324,7 @@ fn gen_dataset(a: GenArgs) -> Result<()> {
     }
     let (cfg, source) = build_config(&a.scene, count, a.seed, a.exr)?;
     let shard = a.shard.unwrap_or(Shard::ALL);
+    let mut renderer = frame_renderer(a.renderer, &cfg)?;
     let bar = if a.quiet {
         ProgressBar::hidden()
     } else {
@@ -329,7 +337,7 @@ fn gen_dataset(a: GenArgs) -> Result<()> {
         bar.set_length(total);
         bar.set_position(done);
     };
-    let summary = generate(&cfg, &source, &out, shard, &progress)
+    let summary = generate_with(&cfg, &source, &out, shard, &progress, &mut renderer)
         .with_context(|| format!("writing the dataset into {}", out.display()))?;
     bar.finish_and_clear();
     if summary.resumed > 0 {
@@ -370,27 +378,32 @@ fn bench(b: BenchArgs) -> Result<()> {
         b.frames,
         std::thread::available_parallelism().map_or(1, |n| n.get())
     );
+    let gpu = open_gpu(&b.renderer)?;
+    print_adapter(&gpu);
     println!(
-        "{:<20} {:>8} {:>12} {:>12}",
-        "stage", "threads", "frames/s", "ms/frame"
+        "{:<20} {:>8} {:>8} {:>12} {:>12}",
+        "stage", "renderer", "threads", "frames/s", "ms/frame"
     );
     for stage in [Stage::Render, Stage::RenderSensor, Stage::RenderSensorPng] {
-        for &t in &b.threads {
-            let fps = measure(&cfg, &source, stage, b.frames, t);
-            println!(
-                "{:<20} {:>8} {:>12.0} {:>12.3}",
-                stage.name(),
-                t,
-                fps,
-                1000.0 * t as f64 / fps
-            );
+        for &r in &b.renderer {
+            for &t in &b.threads {
+                let fps = measure_with(&gpu, r, &cfg, &source, stage, b.frames, t)?;
+                println!(
+                    "{:<20} {:>8} {:>8} {:>12.0} {:>12.3}",
+                    stage.name(),
+                    r.name(),
+                    t,
+                    fps,
+                    1000.0 * t as f64 / fps
+                );
+            }
         }
     }
     if b.sweep {
         println!("\nrender only, 1 thread, default head:");
         println!(
-            "{:>10} {:>12} {:>12} {:>12}",
-            "triangles", "resolution", "frames/s", "ms/frame"
+            "{:>10} {:>12} {:>8} {:>12} {:>12}",
+            "triangles", "resolution", "renderer", "frames/s", "ms/frame"
         );
         for (lat, lon) in [(31, 32), (61, 64), (121, 128), (241, 256), (481, 512)] {
             let mut scene_cfg = cfg.clone();
@@ -401,16 +414,103 @@ fn bench(b: BenchArgs) -> Result<()> {
             for scale in [0.5, 1.0, 2.0] {
                 let mut c = scene_cfg.clone();
                 c.intrinsics = cfg.intrinsics.scaled(scale);
-                let fps = measure(&c, &src, Stage::Render, b.frames, 1);
-                println!(
-                    "{:>10} {:>12} {:>12.0} {:>12.3}",
-                    src.triangles.len(),
-                    format!("{}x{}", c.intrinsics.width, c.intrinsics.height),
-                    fps,
-                    1000.0 / fps
-                );
+                for &r in &b.renderer {
+                    let fps = measure_with(&gpu, r, &c, &src, Stage::Render, b.frames, 1)?;
+                    println!(
+                        "{:>10} {:>12} {:>8} {:>12.0} {:>12.3}",
+                        src.triangles.len(),
+                        format!("{}x{}", c.intrinsics.width, c.intrinsics.height),
+                        r.name(),
+                        fps,
+                        1000.0 / fps
+                    );
+                }
             }
         }
     }
     Ok(())
+}
+
+/// `--renderer`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum RendererArg {
+    Cpu,
+    Wgpu,
+}
+
+impl RendererArg {
+    fn name(self) -> &'static str {
+        match self {
+            RendererArg::Cpu => "cpu",
+            RendererArg::Wgpu => "wgpu",
+        }
+    }
+}
+
+#[cfg(not(feature = "wgpu"))]
+const NO_WGPU: &str =
+    "--renderer wgpu: this gen was built without the `wgpu` cargo feature (it is on by default)";
+
+#[cfg(feature = "wgpu")]
+type Gpu = headgen::gpu::GpuContext;
+#[cfg(not(feature = "wgpu"))]
+type Gpu = std::convert::Infallible;
+
+/// The GPU, when a renderer in `renderers` needs it.
+fn open_gpu(renderers: &[RendererArg]) -> Result<Option<Gpu>> {
+    if !renderers.contains(&RendererArg::Wgpu) {
+        return Ok(None);
+    }
+    #[cfg(feature = "wgpu")]
+    return Ok(Some(
+        headgen::gpu::GpuContext::new().context("--renderer wgpu")?,
+    ));
+    #[cfg(not(feature = "wgpu"))]
+    bail!(NO_WGPU)
+}
+
+fn print_adapter(gpu: &Option<Gpu>) {
+    #[cfg(feature = "wgpu")]
+    if let Some(g) = gpu {
+        println!("wgpu adapter: {}", g.describe());
+    }
+    #[cfg(not(feature = "wgpu"))]
+    let _ = gpu;
+}
+
+fn measure_with(
+    gpu: &Option<Gpu>,
+    r: RendererArg,
+    cfg: &GenConfig,
+    source: &HeadSource,
+    stage: Stage,
+    frames: u64,
+    threads: usize,
+) -> Result<f64> {
+    match (r, gpu) {
+        (RendererArg::Cpu, _) => Ok(measure(cfg, source, stage, frames, threads)),
+        #[cfg(feature = "wgpu")]
+        (RendererArg::Wgpu, Some(ctx)) => Ok(headgen::bench::measure_wgpu(
+            ctx, cfg, source, stage, frames, threads,
+        )?),
+        (RendererArg::Wgpu, _) => bail!("--renderer wgpu: no GPU opened"),
+    }
+}
+
+/// The renderer `gen` writes a dataset with.
+fn frame_renderer(r: RendererArg, cfg: &GenConfig) -> Result<FrameRenderer> {
+    match r {
+        RendererArg::Cpu => Ok(FrameRenderer::Cpu),
+        #[cfg(feature = "wgpu")]
+        RendererArg::Wgpu => {
+            let gpu = headgen::gpu::GpuFrames::new(cfg).context("--renderer wgpu")?;
+            eprintln!("rendering on {}", gpu.adapter());
+            Ok(FrameRenderer::Wgpu(Box::new(gpu)))
+        }
+        #[cfg(not(feature = "wgpu"))]
+        RendererArg::Wgpu => {
+            let _ = cfg;
+            bail!(NO_WGPU)
+        }
+    }
 }

@@ -83,6 +83,36 @@ impl RenderTarget {
     pub fn depth_mm(&self) -> Vec<f32> {
         (0..self.inv_z.len()).map(|i| self.depth_at(i)).collect()
     }
+
+    /// Overwrite with a render made elsewhere (the wgpu renderer): `height` rows of `stride`
+    /// values each (the first `width` used) of planar depth in mm and triangle indices
+    /// ([`NO_TRIANGLE`] where empty).
+    #[cfg(feature = "wgpu")]
+    pub(crate) fn load(&mut self, depth_mm: &[f32], tri: &[u32], stride: usize) {
+        let (w, h) = (self.width as usize, self.height as usize);
+        debug_assert!(stride >= w && depth_mm.len() >= stride * h && tri.len() >= stride * h);
+        let mut dirty: Option<(u32, u32, u32, u32)> = None;
+        for y in 0..h {
+            let (src, dst) = (y * stride, y * w);
+            let (mut x0, mut x1) = (usize::MAX, 0);
+            for x in 0..w {
+                let (t, z) = (tri[src + x], depth_mm[src + x]);
+                let hit = t != NO_TRIANGLE && z > 0.0;
+                self.tri[dst + x] = if hit { t } else { NO_TRIANGLE };
+                self.inv_z[dst + x] = if hit { 1.0 / z } else { 0.0 };
+                if hit {
+                    x0 = x0.min(x);
+                    x1 = x;
+                }
+            }
+            if x0 <= x1 {
+                let (x0, x1, y) = (x0 as u32, x1 as u32, y as u32);
+                dirty =
+                    Some(dirty.map_or((x0, y, x1, y), |(a, b, c, _)| (a.min(x0), b, c.max(x1), y)));
+            }
+        }
+        self.dirty = dirty;
+    }
 }
 
 /// Counts of what happened to the triangles, for tests and benchmarks.

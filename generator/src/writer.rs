@@ -21,7 +21,7 @@ use headpose_core::depth::PngSpeed;
 use rayon::prelude::*;
 
 use crate::config::GenConfig;
-use crate::frame::{Renderer, render_frame};
+use crate::frame::{Frame, Renderer, render_frame};
 use crate::head::HeadSource;
 
 /// Frames rendered in parallel between two label flushes.
@@ -44,6 +44,19 @@ pub enum WriteError {
     Corrupt { path: PathBuf, reason: String },
     #[error("invalid shard {0}: expected I/N with 0 <= I < N")]
     BadShard(String),
+    #[cfg(feature = "wgpu")]
+    #[error(transparent)]
+    Gpu(#[from] crate::gpu::GpuError),
+}
+
+/// Which renderer draws the frames (the sensor model always runs on the CPU).
+#[derive(Debug)]
+pub enum FrameRenderer {
+    /// The CPU rasteriser ([`crate::raster`]), one per worker thread.
+    Cpu,
+    /// The wgpu renderer, in batches (`gen --renderer wgpu`).
+    #[cfg(feature = "wgpu")]
+    Wgpu(Box<crate::gpu::GpuFrames>),
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> WriteError + '_ {
@@ -109,6 +122,18 @@ pub fn generate(
     shard: Shard,
     progress: Progress,
 ) -> Result<Summary, WriteError> {
+    generate_with(cfg, source, out, shard, progress, &mut FrameRenderer::Cpu)
+}
+
+/// [`generate`] with a choice of renderer.
+pub fn generate_with(
+    cfg: &GenConfig,
+    source: &HeadSource,
+    out: &Path,
+    shard: Shard,
+    progress: Progress,
+    renderer: &mut FrameRenderer,
+) -> Result<Summary, WriteError> {
     let start = Instant::now();
     fs::create_dir_all(out).map_err(io(out))?;
     write_config(cfg, out)?;
@@ -135,22 +160,24 @@ pub fn generate(
         for d in dirs {
             fs::create_dir_all(&d).map_err(io(&d))?;
         }
-        let written: Vec<Result<FrameLabel, WriteError>> = chunk
-            .par_iter()
-            .map_init(
-                || Renderer::new(cfg),
-                |r, &id| {
-                    let frame = render_frame(cfg, source, id, r);
-                    let png = frame.depth.to_png_bytes(PngSpeed::Fast);
-                    write_atomic(&out.join(&frame.label.file), &png)?;
-                    if let (Some(ideal), Some(exr)) = (&frame.ideal, &frame.label.exr) {
-                        let k = &cfg.intrinsics;
-                        write_exr(&out.join(exr), k.width as usize, k.height as usize, ideal)?;
-                    }
-                    Ok(frame.label)
-                },
-            )
-            .collect();
+        let written: Vec<Result<FrameLabel, WriteError>> = match renderer {
+            FrameRenderer::Cpu => chunk
+                .par_iter()
+                .map_init(
+                    || Renderer::new(cfg),
+                    |r, &id| write_frame(cfg, out, render_frame(cfg, source, id, r)),
+                )
+                .collect(),
+            #[cfg(feature = "wgpu")]
+            FrameRenderer::Wgpu(gpu) => {
+                let mut all = Vec::with_capacity(chunk.len());
+                for ids in chunk.chunks(gpu.batch()) {
+                    let frames = gpu.render_frames(cfg, source, ids)?;
+                    all.par_extend(frames.into_par_iter().map(|f| write_frame(cfg, out, f)));
+                }
+                all
+            }
+        };
         let mut text = String::new();
         for w in written {
             let label = w?;
@@ -173,6 +200,17 @@ pub fn generate(
         bytes_on_disk,
         labels_path,
     })
+}
+
+/// Write one frame's PNG (and EXR); returns its label.
+fn write_frame(cfg: &GenConfig, out: &Path, frame: Frame) -> Result<FrameLabel, WriteError> {
+    let png = frame.depth.to_png_bytes(PngSpeed::Fast);
+    write_atomic(&out.join(&frame.label.file), &png)?;
+    if let (Some(ideal), Some(exr)) = (&frame.ideal, &frame.label.exr) {
+        let k = &cfg.intrinsics;
+        write_exr(&out.join(exr), k.width as usize, k.height as usize, ideal)?;
+    }
+    Ok(frame.label)
 }
 
 /// Write `config.json`, or check that the one present allows resuming.
