@@ -221,3 +221,65 @@ fn empty_and_behind_camera_scenes_render_nothing() {
     )];
     assert!(gpu.render(&k, Culling::None, &mut bad, 8).is_err());
 }
+
+#[test]
+fn gen_with_the_wgpu_renderer_writes_the_same_dataset_but_for_edge_pixels() {
+    if context().is_none() {
+        return;
+    }
+    let dir = tempfile::tempdir().expect("temp dir");
+    let run = |renderer: &str| {
+        let out = dir.path().join(renderer);
+        let status = std::process::Command::new(env!("CARGO_BIN_EXE_gen"))
+            .args([
+                "--count",
+                "6",
+                "--clean",
+                "-q",
+                "--renderer",
+                renderer,
+                "--out",
+            ])
+            .arg(&out)
+            .status()
+            .expect("run gen");
+        assert!(status.success(), "gen --renderer {renderer} failed");
+        out
+    };
+    let (cpu, gpu) = (run("cpu"), run("wgpu"));
+    let labels = std::fs::read_to_string(cpu.join("labels.jsonl")).expect("cpu labels");
+    assert_eq!(
+        labels,
+        std::fs::read_to_string(gpu.join("labels.jsonl")).expect("wgpu labels"),
+        "labels differ"
+    );
+    let (mut both, mut within_1mm, mut one_only) = (0usize, 0usize, 0usize);
+    for line in labels.lines() {
+        let v: serde_json::Value = serde_json::from_str(line).expect("label JSON");
+        let file = v["file"].as_str().expect("file field");
+        let a = headpose_core::DepthImage::read_png(&cpu.join(file)).expect("cpu png");
+        let b = headpose_core::DepthImage::read_png(&gpu.join(file)).expect("wgpu png");
+        for (x, y) in a.data.iter().zip(&b.data) {
+            match (*x > 0, *y > 0) {
+                (true, true) => {
+                    both += 1;
+                    within_1mm += (x.abs_diff(*y) <= 1) as usize;
+                }
+                (false, false) => {}
+                _ => one_only += 1,
+            }
+        }
+    }
+    eprintln!(
+        "gen --clean, cpu vs wgpu: {both} px in both, {within_1mm} within 1 mm, {one_only} in one only"
+    );
+    assert!(both > 10_000, "too few pixels: {both}");
+    assert!(
+        one_only as f64 <= EDGE_SHARE * both as f64,
+        "{one_only} of {both} px valid in one only"
+    );
+    assert!(
+        within_1mm as f64 >= 0.999 * both as f64,
+        "only {within_1mm} of {both} px within 1 mm"
+    );
+}
