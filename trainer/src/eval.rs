@@ -12,6 +12,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::backend::BackendKind;
 use crate::data::CropStore;
+use crate::infer::{Engine, FastNet};
 use crate::model::{HeadPoseNet, HeadPoseNetConfig};
 use crate::plot::{Panel, Series, save_panels};
 use crate::train::{self, BEST, MODEL_CONFIG, RUN_INFO, RunInfo};
@@ -22,10 +23,52 @@ pub struct Trained {
     pub config: HeadPoseNetConfig,
     pub info: Option<RunInfo>,
     pub device: Device,
+    /// The fast CPU engine's copy of the weights, when it computes the forward pass
+    /// ([`Engine::Fast`]); `None`: burn's forward on `device`.
+    pub fast: Option<FastNet>,
 }
 
-/// Load `RUN/best.bpk` with `RUN/model.json` (or a `.bpk` file with `model.json` beside it).
+impl Trained {
+    /// The engine that [`Trained::predict`] and [`evaluate`] use.
+    pub fn engine(&self) -> Engine {
+        if self.fast.is_some() {
+            Engine::Fast
+        } else {
+            Engine::Burn
+        }
+    }
+
+    /// Network outputs (scaled angles) of `n` stacked 64x64 inputs.
+    pub fn predict(&self, inputs: Vec<f32>, n: usize) -> Result<Vec<[f32; 3]>> {
+        if let Some(f) = &self.fast {
+            return Ok(f.forward_batch(&inputs));
+        }
+        let y = self
+            .net
+            .forward(train::batch_tensor(inputs, n, &self.device))
+            .into_data()
+            .convert::<f32>()
+            .try_to_vec::<f32>()
+            .map_err(|e| anyhow::anyhow!("reading predictions: {e:?}"))?;
+        Ok(y.chunks_exact(3).map(|r| [r[0], r[1], r[2]]).collect())
+    }
+}
+
+/// The default engine for a backend: burn's forward for every backend for now. The fast CPU
+/// engine ([`Engine::Fast`]) matches burn's outputs (max |diff| < 1e-7 measured) but is not yet
+/// faster than flex (see trainer/README.md), so it is opt-in (`predict --engine fast`).
+pub fn default_engine(_backend: BackendKind) -> Engine {
+    Engine::Burn
+}
+
+/// Load `RUN/best.bpk` with `RUN/model.json` (or a `.bpk` file with `model.json` beside it),
+/// with the default engine for `backend` ([`default_engine`]).
 pub fn load_trained(run: &Path, backend: BackendKind) -> Result<Trained> {
+    load_trained_with(run, backend, default_engine(backend))
+}
+
+/// [`load_trained`] with an explicit engine.
+pub fn load_trained_with(run: &Path, backend: BackendKind, engine: Engine) -> Result<Trained> {
     let (dir, weights) = if run.is_file() {
         (
             run.parent().map(Path::to_path_buf).unwrap_or_default(),
@@ -71,11 +114,16 @@ pub fn load_trained(run: &Path, backend: BackendKind) -> Result<Trained> {
     let info = std::fs::read(dir.join(RUN_INFO))
         .ok()
         .and_then(|b| serde_json::from_slice(&b).ok());
+    let fast = match engine {
+        Engine::Fast => Some(FastNet::from_burn(&net, &config)?),
+        Engine::Burn => None,
+    };
     Ok(Trained {
         net,
         config,
         info,
         device,
+        fast,
     })
 }
 
@@ -185,7 +233,10 @@ pub fn evaluate(
         indicatif::ProgressBar::hidden()
     };
     let t0 = std::time::Instant::now();
-    let pred = train::predict_frames(&t.net, &t.config, store, &idx, &t.device, Some(&pb))?;
+    let pred = match &t.fast {
+        Some(f) => predict_frames_fast(f, &t.config, store, &idx, Some(&pb)),
+        None => train::predict_frames(&t.net, &t.config, store, &idx, &t.device, Some(&pb))?,
+    };
     let fps = idx.len() as f64 / t0.elapsed().as_secs_f64();
     pb.finish_and_clear();
     let truth: Vec<[f64; 3]> = store
@@ -211,6 +262,33 @@ pub fn evaluate(
         },
         pred,
     ))
+}
+
+/// [`train::predict_frames`] with the fast engine (frames in parallel with rayon).
+pub fn predict_frames_fast(
+    f: &FastNet,
+    cfg: &HeadPoseNetConfig,
+    store: &CropStore,
+    idx: &[usize],
+    progress: Option<&indicatif::ProgressBar>,
+) -> Vec<[f64; 3]> {
+    use rayon::prelude::*;
+    let s = cfg.angle_scale_deg;
+    let mut out = Vec::with_capacity(idx.len());
+    for chunk in idx.chunks(256) {
+        let part: Vec<[f64; 3]> = chunk
+            .par_iter()
+            .map_init(crate::infer::Scratch::default, |scr, &i| {
+                let y = f.forward(&store.input(i), scr);
+                y.map(|v| v as f64 * s)
+            })
+            .collect();
+        out.extend(part);
+        if let Some(pb) = progress {
+            pb.inc(chunk.len() as u64);
+        }
+    }
+    out
 }
 
 /// Published Biwi rows (Table 1 of the paper, datasets.md section 3): method, input, pitch,

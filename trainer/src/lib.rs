@@ -7,6 +7,7 @@
 //! - [`data`]: dataset folders to cached crops, the split by identity, augmentation, the
 //!   Siamese pair sampler;
 //! - [`train`]: the training loop, checkpoints, resume, log and curves;
+//! - [`infer`]: the fast CPU inference engine (direct convolutions, AVX-512 at run time);
 //! - [`eval`]: metrics (MAE +- std, geodesic error, shares under 5/10/15 degrees), plots, Table 1;
 //! - [`synth`]: a tiny analytic dataset writer for tests;
 //! - [`backend`]: `flex`, or `wgpu` / `tch` behind Cargo features.
@@ -17,6 +18,7 @@
 pub mod backend;
 pub mod data;
 pub mod eval;
+pub mod infer;
 pub mod model;
 pub mod plot;
 pub mod preprocess;

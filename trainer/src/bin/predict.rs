@@ -7,11 +7,11 @@ use anyhow::{Context, Result, bail};
 use clap::Parser;
 use glam::DVec3;
 use headpose_core::{CameraPreset, Convention, DepthImage, EulerDeg, HeadPose};
-use headpose_train::BackendKind;
-use headpose_train::eval::load_trained;
+use headpose_train::eval::{default_engine, load_trained_with};
+use headpose_train::infer::{self, Engine};
 use headpose_train::plot::{COLORS, line, rect, text};
 use headpose_train::preprocess::{self, CropSpec};
-use headpose_train::train::batch_tensor;
+use headpose_train::{BackendKind, HeadPoseNetConfig};
 use image::{Rgb, RgbImage};
 
 /// Predict pitch, yaw and roll (degrees, project convention: R = Rx(pitch) Ry(yaw) Rz(roll))
@@ -20,11 +20,13 @@ use image::{Rgb, RgbImage};
 #[command(version, about, long_about)]
 struct Args {
     /// Run folder written by `train` (uses its best.bpk), or a .bpk file beside a model.json.
-    #[arg(long, value_name = "RUN")]
-    model: PathBuf,
-    /// 16-bit grayscale depth PNG in millimetres (0 = no data).
-    #[arg(long, value_name = "FILE.png")]
-    depth: PathBuf,
+    /// Optional with --bench (random weights then).
+    #[arg(long, value_name = "RUN", required_unless_present = "bench")]
+    model: Option<PathBuf>,
+    /// 16-bit grayscale depth PNG in millimetres (0 = no data). Optional with --bench (a
+    /// synthetic sphere at 1 m then).
+    #[arg(long, value_name = "FILE.png", required_unless_present = "bench")]
+    depth: Option<PathBuf>,
     /// Head centre in the camera frame, millimetres: X,Y,Z.
     #[arg(
         long,
@@ -48,6 +50,16 @@ struct Args {
     json: bool,
     #[arg(long, value_enum, default_value_t = BackendKind::Flex)]
     backend: BackendKind,
+    /// Forward pass: `burn` (burn's forward on --backend, the default) or `fast` (the CPU
+    /// engine of `headpose_train::infer`; same outputs, not yet faster).
+    #[arg(long, value_enum)]
+    engine: Option<Engine>,
+    /// Measure instead of predicting: fast engine vs burn on --backend, batch 1 (this thread),
+    /// batch 64 (the rayon pool: set RAYON_NUM_THREADS) and end to end (crop + normalise +
+    /// forward), medians of N repetitions. With --json one JSON object, else a table and
+    /// `RESULT<TAB>key<TAB>value` lines.
+    #[arg(long, value_name = "N")]
+    bench: Option<usize>,
 }
 
 fn numbers(s: &str, n: usize, what: &str) -> Result<Vec<f64>> {
@@ -62,18 +74,13 @@ fn numbers(s: &str, n: usize, what: &str) -> Result<Vec<f64>> {
     Ok(v)
 }
 
-fn run(a: Args) -> Result<()> {
-    let camera: CameraPreset = a
-        .camera
-        .parse()
-        .map_err(|e| anyhow::anyhow!("--camera: {e}"))?;
+fn read_depth(path: &std::path::Path, camera: &CameraPreset) -> Result<DepthImage> {
     let k = camera.intrinsics();
-    let trained = load_trained(&a.model, a.backend)?;
-    let depth = DepthImage::read_png(&a.depth)?;
+    let depth = DepthImage::read_png(path)?;
     if depth.width != k.width || depth.height != k.height {
         bail!(
             "{} is {}x{} but camera {} is {}x{}: pass the right --camera",
-            a.depth.display(),
+            path.display(),
             depth.width,
             depth.height,
             camera,
@@ -81,7 +88,112 @@ fn run(a: Args) -> Result<()> {
             k.height
         );
     }
-    let center = match (&a.center, &a.center_px) {
+    Ok(depth)
+}
+
+/// A sphere of radius 100 mm centred 1 m in front of the camera, for `--bench` without a frame.
+fn sphere_frame(k: &headpose_core::Intrinsics) -> (DepthImage, DVec3) {
+    let (c, r) = (DVec3::new(0.0, 0.0, 1000.0), 100.0);
+    let mut data = vec![0u16; (k.width * k.height) as usize];
+    for v in 0..k.height {
+        for u in 0..k.width {
+            let d = DVec3::new((u as f64 - k.cx) / k.fx, (v as f64 - k.cy) / k.fy, 1.0);
+            let (a, b, cc) = (d.dot(d), -2.0 * d.dot(c), c.dot(c) - r * r);
+            let disc = b * b - 4.0 * a * cc;
+            if disc >= 0.0 {
+                let t = (-b - disc.sqrt()) / (2.0 * a);
+                data[(v * k.width + u) as usize] = t.round() as u16;
+            }
+        }
+    }
+    (
+        DepthImage {
+            width: k.width,
+            height: k.height,
+            data,
+        },
+        c,
+    )
+}
+
+fn bench(a: &Args, reps: usize) -> Result<()> {
+    let camera: CameraPreset = a
+        .camera
+        .parse()
+        .map_err(|e| anyhow::anyhow!("--camera: {e}"))?;
+    let k = camera.intrinsics();
+    let (net, cfg, device, offset) = match &a.model {
+        Some(m) => {
+            let t = load_trained_with(m, a.backend, Engine::Burn)?;
+            let off = t.info.as_ref().map(|i| i.center_offset_mm).unwrap_or(0.0) as f64;
+            (t.net, t.config, t.device, off)
+        }
+        None => {
+            let device = a.backend.device()?;
+            device.seed(1);
+            let cfg = HeadPoseNetConfig::new();
+            (cfg.init(&device), cfg, device, 0.0)
+        }
+    };
+    let (depth, center) = match &a.depth {
+        Some(p) => {
+            let depth = read_depth(p, &camera)?;
+            let c = head_center(a, &depth, &k, offset)?;
+            (depth, c)
+        }
+        None => sphere_frame(&k),
+    };
+    let uv = k
+        .project(center)
+        .context("the head centre is behind the camera")?;
+    let spec = CropSpec {
+        center_px: [uv.x, uv.y],
+        z_mm: center.z,
+    };
+    let r = infer::bench(&net, &cfg, &device, (&depth, &k, &spec), reps.max(1))?;
+    if a.json {
+        println!("{}", serde_json::to_string(&r)?);
+        return Ok(());
+    }
+    println!(
+        "{} threads, {}, burn backend {}, medians of {} repetitions",
+        r.threads,
+        r.simd,
+        a.backend.name(),
+        r.reps
+    );
+    println!("{:<34} {:>12} {:>12}", "figure", "fast", "burn");
+    println!(
+        "{:<34} {:>12.3} {:>12.3}",
+        "batch 1, ms a frame", r.fast_batch1_ms, r.burn_batch1_ms
+    );
+    println!(
+        "{:<34} {:>12.0} {:>12.0}",
+        "batch 64, frames/s", r.fast_batch64_frames_per_s, r.burn_batch64_frames_per_s
+    );
+    println!(
+        "{:<34} {:>12.3} {:>12.3}",
+        "end to end (crop + net), ms", r.end_to_end_fast_ms, r.end_to_end_burn_ms
+    );
+    println!(
+        "crop + normalise alone {:.3} ms; max |fast - burn| {:.2e}",
+        r.crop_ms, r.max_abs_diff
+    );
+    if let serde_json::Value::Object(m) = serde_json::to_value(&r)? {
+        for (key, v) in m {
+            println!("RESULT\t{key}\t{v}");
+        }
+    }
+    Ok(())
+}
+
+fn head_center(
+    a: &Args,
+    depth: &DepthImage,
+    k: &headpose_core::Intrinsics,
+    offset: f64,
+) -> Result<DVec3> {
+    Ok(match (&a.center, &a.center_px) {
         (Some(c), _) => {
             let v = numbers(c, 3, "--center")?;
             if v[2] <= 0.0 {
@@ -91,12 +203,7 @@ fn run(a: Args) -> Result<()> {
         }
         (None, Some(c)) => {
             let v = numbers(c, 2, "--center-px")?;
-            let offset = trained
-                .info
-                .as_ref()
-                .map(|i| i.center_offset_mm)
-                .unwrap_or(0.0) as f64;
-            let d = preprocess::median_depth_around(&depth, v[0], v[1], 5).with_context(|| {
+            let d = preprocess::median_depth_around(depth, v[0], v[1], 5).with_context(|| {
                 format!(
                     "no depth measured around pixel ({}, {}): give --center X,Y,Z",
                     v[0], v[1]
@@ -105,7 +212,30 @@ fn run(a: Args) -> Result<()> {
             k.backproject(v[0], v[1], d + offset)
         }
         (None, None) => bail!("give the head centre: --center X,Y,Z (mm) or --center-px U,V"),
+    })
+}
+
+fn run(a: Args) -> Result<()> {
+    if let Some(reps) = a.bench {
+        return bench(&a, reps);
+    }
+    let camera: CameraPreset = a
+        .camera
+        .parse()
+        .map_err(|e| anyhow::anyhow!("--camera: {e}"))?;
+    let k = camera.intrinsics();
+    let (Some(model), Some(depth_path)) = (&a.model, &a.depth) else {
+        bail!("give --model RUN and --depth FILE.png");
     };
+    let engine = a.engine.unwrap_or(default_engine(a.backend));
+    let trained = load_trained_with(model, a.backend, engine)?;
+    let depth = read_depth(depth_path, &camera)?;
+    let offset = trained
+        .info
+        .as_ref()
+        .map(|i| i.center_offset_mm)
+        .unwrap_or(0.0) as f64;
+    let center = head_center(&a, &depth, &k, offset)?;
     let uv = k
         .project(center)
         .context("the head centre is behind the camera")?;
@@ -115,18 +245,15 @@ fn run(a: Args) -> Result<()> {
     };
     let input = preprocess::network_input(&depth, &k, &spec)?;
     let t0 = std::time::Instant::now();
-    let y = trained
-        .net
-        .forward(batch_tensor(input, 1, &trained.device))
-        .into_data()
-        .try_to_vec::<f32>()
-        .map_err(|e| anyhow::anyhow!("reading the prediction: {e:?}"))?;
+    let y = trained.predict(input, 1)?[0];
     let ms = t0.elapsed().as_secs_f64() * 1e3;
     let s = trained.config.angle_scale_deg;
     let e = EulerDeg::new(y[0] as f64 * s, y[1] as f64 * s, y[2] as f64 * s);
 
     let overlay = a.overlay.clone().unwrap_or_else(|| {
-        let stem = a.depth.file_stem().map(|s| s.to_string_lossy().to_string());
+        let stem = depth_path
+            .file_stem()
+            .map(|s| s.to_string_lossy().to_string());
         PathBuf::from(format!(
             "{}.pose.png",
             stem.unwrap_or_else(|| "frame".into())
@@ -147,7 +274,7 @@ fn run(a: Args) -> Result<()> {
                 "pitch": e.pitch, "yaw": e.yaw, "roll": e.roll,
                 "convention": Convention::PROJECT.describe(),
                 "center_mm": center.to_array(), "center_px": [uv.x, uv.y],
-                "overlay": overlay, "inference_ms": ms,
+                "overlay": overlay, "inference_ms": ms, "engine": engine.name(),
             })
         );
     } else {

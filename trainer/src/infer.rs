@@ -1,0 +1,691 @@
+//! A fast CPU inference engine for a trained [`HeadPoseNet`]: the same function as burn's
+//! forward pass, computed with direct convolutions on channels-last (HWC) activations.
+//!
+//! - Weights are copied out of the burn module once ([`FastNet::from_burn`]) into blocks of 32
+//!   output channels (zero-padded), laid out `[ky][kx][cin] -> [f32; 32]`, so that for one
+//!   kernel row the input window of an output pixel and the weights are both contiguous.
+//! - The kernel computes `P` neighbouring output pixels x 32 channels at a time (a register
+//!   tile: each input value is broadcast against 32 weights, each weight vector is reused for
+//!   `P` pixels), with `f32::mul_add`. It is written as plain loops over fixed-size arrays and
+//!   compiled inside [`pulp`]'s runtime dispatch, so LLVM vectorises it for AVX-512 (x86-64-v4)
+//!   where the CPU has it (else for the build's baseline, without FMA), without `unsafe` here.
+//! - The 2x2 max-pool is fused into the convolution (two conv rows, then the max), followed by
+//!   tanh on the pooled values only, as in [`crate::model`]. The fully connected layers are 1x1
+//!   convolutions on the 1x1 feature map.
+//! - tanh is a rational minimax approximation (Eigen's `ptanh_float` coefficients, the
+//!   numerator of degree 13 and denominator of degree 6), vectorisable, within 1e-6 of
+//!   `f32::tanh` (tested).
+//!
+//! One frame runs on one thread; a batch runs its frames in parallel with rayon
+//! ([`FastNet::forward_batch`]).
+
+use anyhow::{Result, bail};
+use burn::tensor::Tensor;
+use rayon::prelude::*;
+
+use crate::model::{HeadPoseNet, HeadPoseNetConfig};
+
+/// Output channels per weight block (two AVX-512 registers, four AVX2 registers).
+const L: usize = 32;
+
+/// Which engine computes the forward pass in `eval` and `predict`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum Engine {
+    /// This module's CPU engine (opt-in: correct, not yet faster than flex).
+    Fast,
+    /// burn's forward pass on the chosen `--backend` (the default).
+    #[default]
+    Burn,
+}
+
+impl Engine {
+    pub fn name(self) -> &'static str {
+        match self {
+            Engine::Fast => "fast",
+            Engine::Burn => "burn",
+        }
+    }
+}
+
+/// One convolution (or fully connected layer as a 1x1 convolution), weights in blocks of
+/// [`L`] output channels.
+#[derive(Debug, Clone)]
+struct Layer {
+    k: usize,
+    cin: usize,
+    cout: usize,
+    /// 2x2 max-pool (stride 2) after the convolution.
+    pool: bool,
+    /// tanh after the (pooled) convolution.
+    tanh: bool,
+    /// Per block: `k * k * cin` weight vectors (`[ky][kx][cin]`) and the bias.
+    blocks: Vec<(Vec<[f32; L]>, [f32; L])>,
+}
+
+impl Layer {
+    /// From `w[co][ci][ky][kx]` (burn's Conv2d layout) and `b[co]`.
+    fn new(
+        w: &[f32],
+        b: &[f32],
+        cout: usize,
+        cin: usize,
+        k: usize,
+        pool: bool,
+        tanh: bool,
+    ) -> Self {
+        assert_eq!(w.len(), cout * cin * k * k);
+        assert_eq!(b.len(), cout);
+        let blocks = (0..cout.div_ceil(L))
+            .map(|blk| {
+                let mut ws = vec![[0.0f32; L]; k * k * cin];
+                let mut bias = [0.0f32; L];
+                for j in 0..L {
+                    let co = blk * L + j;
+                    if co >= cout {
+                        break;
+                    }
+                    bias[j] = b[co];
+                    for ci in 0..cin {
+                        for ky in 0..k {
+                            for kx in 0..k {
+                                ws[(ky * k + kx) * cin + ci][j] =
+                                    w[((co * cin + ci) * k + ky) * k + kx];
+                            }
+                        }
+                    }
+                }
+                (ws, bias)
+            })
+            .collect();
+        Layer {
+            k,
+            cin,
+            cout,
+            pool,
+            tanh,
+            blocks,
+        }
+    }
+}
+
+/// The trained network's weights, ready for [`FastNet::forward`].
+#[derive(Debug, Clone)]
+pub struct FastNet {
+    layers: Vec<Layer>,
+    input_size: usize,
+    /// Largest activation (floats) between two layers, for the scratch buffers.
+    max_act: usize,
+    /// Largest conv output row (pixels), for the row buffers.
+    max_row: usize,
+}
+
+fn values<const D: usize>(t: Tensor<D>) -> Result<(Vec<usize>, Vec<f32>)> {
+    let dims = t.dims().to_vec();
+    let v = t
+        .into_data()
+        .convert::<f32>()
+        .try_to_vec::<f32>()
+        .map_err(|e| anyhow::anyhow!("reading weights: {e:?}"))?;
+    Ok((dims, v))
+}
+
+/// Scratch memory of one worker (reused across frames).
+#[derive(Debug, Clone, Default)]
+pub struct Scratch {
+    a: Vec<f32>,
+    b: Vec<f32>,
+    rows: Vec<[f32; L]>,
+}
+
+impl FastNet {
+    /// Copy the weights out of a burn network (any backend).
+    pub fn from_burn(net: &HeadPoseNet, cfg: &HeadPoseNetConfig) -> Result<Self> {
+        let mut layers = Vec::new();
+        let convs = [
+            (&net.conv1, true),
+            (&net.conv2, true),
+            (&net.conv3, true),
+            (&net.conv4, false),
+            (&net.conv5, false),
+        ];
+        for (i, (c, pool)) in convs.into_iter().enumerate() {
+            if c.stride != [1, 1] || c.dilation != [1, 1] || c.groups != 1 {
+                bail!("conv{}: only stride 1, dilation 1, one group", i + 1);
+            }
+            let (d, w) = values(c.weight.val())?;
+            let (cout, cin, k) = (d[0], d[1], d[2]);
+            if d[3] != k {
+                bail!("conv{}: square kernels only, got {d:?}", i + 1);
+            }
+            let b = match &c.bias {
+                Some(b) => values(b.val())?.1,
+                None => vec![0.0; cout],
+            };
+            layers.push(Layer::new(&w, &b, cout, cin, k, pool, true));
+        }
+        for (i, (fc, tanh)) in [(&net.fc1, true), (&net.fc2, false)]
+            .into_iter()
+            .enumerate()
+        {
+            let (d, w) = values(fc.weight.val())?;
+            let (din, dout) = (d[0], d[1]);
+            // burn's Linear is [d_input, d_output]; transpose to the conv layout [out][in].
+            let mut wt = vec![0.0f32; din * dout];
+            for o in 0..dout {
+                for n in 0..din {
+                    wt[o * din + n] = w[n * dout + o];
+                }
+            }
+            let b = match &fc.bias {
+                Some(b) => values(b.val())?.1,
+                None => vec![0.0; dout],
+            };
+            if b.len() != dout {
+                bail!("fc{}: bias {} for {dout} outputs", i + 1, b.len());
+            }
+            layers.push(Layer::new(&wt, &b, dout, din, 1, false, tanh));
+        }
+        // Shapes, checked layer by layer.
+        let mut s = cfg.input_size;
+        let mut c = 1;
+        let (mut max_act, mut max_row) = (s * s, 0);
+        for (i, l) in layers.iter().enumerate() {
+            if l.cin != c {
+                bail!("layer {}: {} input channels, expected {c}", i + 1, l.cin);
+            }
+            if s < l.k {
+                bail!("layer {}: input {s}x{s} smaller than the kernel", i + 1);
+            }
+            let o = s - l.k + 1;
+            max_row = max_row.max(2 * o);
+            s = if l.pool { o / 2 } else { o };
+            c = l.cout;
+            max_act = max_act.max(s * s * c);
+            if i >= 5 && s != 1 {
+                bail!("the feature map is {s}x{s} before the fully connected layers");
+            }
+        }
+        if c != 3 {
+            bail!("the network has {c} outputs, expected 3");
+        }
+        Ok(FastNet {
+            layers,
+            input_size: cfg.input_size,
+            max_act,
+            max_row,
+        })
+    }
+
+    /// Pixels of one input (`input_size`²).
+    pub fn input_len(&self) -> usize {
+        self.input_size * self.input_size
+    }
+
+    /// One frame: a normalised `input_size` x `input_size` crop (row-major) -> the three
+    /// outputs, as burn's `forward` (scaled angles).
+    pub fn forward(&self, input: &[f32], scratch: &mut Scratch) -> [f32; 3] {
+        assert_eq!(input.len(), self.input_len(), "input size");
+        if scratch.a.len() < self.max_act {
+            scratch.a.resize(self.max_act, 0.0);
+            scratch.b.resize(self.max_act, 0.0);
+        }
+        if scratch.rows.len() < self.max_row {
+            scratch.rows.resize(self.max_row, [0.0; L]);
+        }
+        // The register tile: 8 pixels x 32 channels = 16 of AVX-512's 32 vector registers.
+        // Elsewhere LLVM vectorises for the baseline (SSE2 on x86-64), without FMA.
+        match pulp::Arch::new() {
+            #[cfg(target_arch = "x86_64")]
+            pulp::Arch::V4(simd) => pulp::Simd::vectorize(
+                simd,
+                Fwd::<8, true> {
+                    net: self,
+                    input,
+                    scratch,
+                },
+            ),
+            #[allow(unreachable_patterns)]
+            arch => arch.dispatch(Fwd::<2, false> {
+                net: self,
+                input,
+                scratch,
+            }),
+        }
+    }
+
+    /// A batch of frames (`n * input_len()` floats), in parallel over frames with rayon.
+    pub fn forward_batch(&self, inputs: &[f32]) -> Vec<[f32; 3]> {
+        let n = self.input_len();
+        assert_eq!(inputs.len() % n, 0, "batch of whole frames");
+        inputs
+            .par_chunks_exact(n)
+            .map_init(Scratch::default, |s, x| self.forward(x, s))
+            .collect()
+    }
+
+    #[inline(always)]
+    fn forward_inline<const T: usize, const FMA: bool>(
+        &self,
+        input: &[f32],
+        scratch: &mut Scratch,
+    ) -> [f32; 3] {
+        let Scratch { a, b, rows } = scratch;
+        a[..input.len()].copy_from_slice(input);
+        let (mut src, mut dst) = (a, b);
+        let mut s = self.input_size;
+        for l in &self.layers {
+            s = layer::<T, FMA>(l, &src[..], s, &mut dst[..], rows);
+            std::mem::swap(&mut src, &mut dst);
+        }
+        [src[0], src[1], src[2]]
+    }
+}
+
+/// One forward pass as a [`pulp::WithSimd`] operation: `with_simd` is inlined into pulp's
+/// `#[target_feature]` function, and everything below it is `#[inline(always)]`, so the whole
+/// pass is compiled for that instruction set (a closure would not be: its body is a separate
+/// function without the target features, measured 15x slower).
+struct Fwd<'a, const T: usize, const FMA: bool> {
+    net: &'a FastNet,
+    input: &'a [f32],
+    scratch: &'a mut Scratch,
+}
+
+impl<const T: usize, const FMA: bool> pulp::WithSimd for Fwd<'_, T, FMA> {
+    type Output = [f32; 3];
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) -> [f32; 3] {
+        self.net.forward_inline::<T, FMA>(self.input, self.scratch)
+    }
+}
+
+/// `P` output pixels (row `oy`, columns `ox..ox + P`) of one weight block.
+#[inline(always)]
+fn tile<const P: usize, const FMA: bool>(
+    inp: &[f32],
+    w_in: usize,
+    l: &Layer,
+    ws: &[[f32; L]],
+    bias: &[f32; L],
+    oy: usize,
+    ox: usize,
+    out: &mut [[f32; L]],
+) {
+    let (k, cin) = (l.k, l.cin);
+    let kc = k * cin;
+    let mut acc = [*bias; P];
+    for ky in 0..k {
+        let base = ((oy + ky) * w_in + ox) * cin;
+        // The window of pixel p for this kernel row is inp[base + p cin ..][..k cin].
+        let x = &inp[base..base + (P - 1) * cin + kc];
+        let wk = &ws[ky * kc..(ky + 1) * kc];
+        for (t, wv) in wk.iter().enumerate() {
+            for p in 0..P {
+                let xv = x[p * cin + t];
+                for j in 0..L {
+                    acc[p][j] = if FMA {
+                        xv.mul_add(wv[j], acc[p][j])
+                    } else {
+                        xv * wv[j] + acc[p][j]
+                    };
+                }
+            }
+        }
+    }
+    out[..P].copy_from_slice(&acc);
+}
+
+/// One output row of one block into `out[..ow]`, in tiles of `T` pixels.
+#[inline(always)]
+fn conv_row<const T: usize, const FMA: bool>(
+    inp: &[f32],
+    w_in: usize,
+    ow: usize,
+    l: &Layer,
+    blk: &(Vec<[f32; L]>, [f32; L]),
+    oy: usize,
+    out: &mut [[f32; L]],
+) {
+    let (ws, bias) = (&blk.0[..], &blk.1);
+    let mut ox = 0;
+    while ox + T <= ow {
+        tile::<T, FMA>(inp, w_in, l, ws, bias, oy, ox, &mut out[ox..]);
+        ox += T;
+    }
+    while ox + 2 <= ow {
+        tile::<2, FMA>(inp, w_in, l, ws, bias, oy, ox, &mut out[ox..]);
+        ox += 2;
+    }
+    if ox < ow {
+        tile::<1, FMA>(inp, w_in, l, ws, bias, oy, ox, &mut out[ox..]);
+    }
+}
+
+/// One layer: `inp` is `s x s x cin` (HWC); writes `s' x s' x cout` into `out`, returns `s'`.
+#[inline(always)]
+fn layer<const T: usize, const FMA: bool>(
+    l: &Layer,
+    inp: &[f32],
+    s: usize,
+    out: &mut [f32],
+    rows: &mut [[f32; L]],
+) -> usize {
+    let o = s - l.k + 1;
+    let cout = l.cout;
+    let (r0, r1) = rows.split_at_mut(o);
+    let r1 = &mut r1[..o];
+    for (bi, blk) in l.blocks.iter().enumerate() {
+        let c0 = bi * L;
+        let nc = L.min(cout - c0);
+        if l.pool {
+            let p = o / 2;
+            for py in 0..p {
+                conv_row::<T, FMA>(inp, s, o, l, blk, 2 * py, r0);
+                conv_row::<T, FMA>(inp, s, o, l, blk, 2 * py + 1, r1);
+                for px in 0..p {
+                    let (a, b, c, d) = (&r0[2 * px], &r0[2 * px + 1], &r1[2 * px], &r1[2 * px + 1]);
+                    let mut m = [0.0f32; L];
+                    for j in 0..L {
+                        m[j] = a[j].max(b[j]).max(c[j].max(d[j]));
+                    }
+                    if l.tanh {
+                        m = tanh_l(&m);
+                    }
+                    out[(py * p + px) * cout + c0..][..nc].copy_from_slice(&m[..nc]);
+                }
+            }
+        } else {
+            for oy in 0..o {
+                conv_row::<T, FMA>(inp, s, o, l, blk, oy, r0);
+                for ox in 0..o {
+                    let m = if l.tanh { tanh_l(&r0[ox]) } else { r0[ox] };
+                    out[(oy * o + ox) * cout + c0..][..nc].copy_from_slice(&m[..nc]);
+                }
+            }
+        }
+    }
+    if l.pool { o / 2 } else { o }
+}
+
+#[inline(always)]
+fn tanh_l(x: &[f32; L]) -> [f32; L] {
+    let mut y = [0.0f32; L];
+    for j in 0..L {
+        y[j] = tanh_approx(x[j]);
+    }
+    y
+}
+
+/// tanh as a rational function (Eigen's `ptanh_float` coefficients): odd numerator of degree
+/// 13 over an even denominator of degree 6 on |x| <= 7.9053 (beyond which tanh rounds to
+/// +-1 in f32), and x itself for |x| < 4e-4.
+#[inline(always)]
+pub fn tanh_approx(x: f32) -> f32 {
+    const CLAMP: f32 = 7.905_311;
+    const A1: f32 = 4.893_524_6e-3;
+    const A3: f32 = 6.372_619_3e-4;
+    const A5: f32 = 1.485_722_4e-5;
+    const A7: f32 = 5.122_297e-8;
+    const A9: f32 = -8.604_672e-11;
+    const A11: f32 = 2.000_188e-13;
+    const A13: f32 = -2.760_768_5e-16;
+    const B0: f32 = 4.893_525e-3;
+    const B2: f32 = 2.268_434_7e-3;
+    const B4: f32 = 1.185_347e-4;
+    const B6: f32 = 1.198_258_4e-6;
+    let c = x.clamp(-CLAMP, CLAMP);
+    let x2 = c * c;
+    let mut p = x2.mul_add(A13, A11);
+    p = x2.mul_add(p, A9);
+    p = x2.mul_add(p, A7);
+    p = x2.mul_add(p, A5);
+    p = x2.mul_add(p, A3);
+    p = x2.mul_add(p, A1);
+    let p = c * p;
+    let mut q = x2.mul_add(B6, B4);
+    q = x2.mul_add(q, B2);
+    q = x2.mul_add(q, B0);
+    let r = p / q;
+    if x.abs() < 4e-4 { x } else { r }
+}
+
+/// What [`bench`] measured (medians), in the current rayon pool.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct BenchReport {
+    pub threads: usize,
+    pub reps: usize,
+    /// Instruction set the fast engine was compiled for at run time.
+    pub simd: &'static str,
+    pub fast_batch1_ms: f64,
+    pub burn_batch1_ms: f64,
+    pub fast_batch64_frames_per_s: f64,
+    pub burn_batch64_frames_per_s: f64,
+    /// Crop + normalise of one 640x480 frame (the preprocessing before the network), ms.
+    pub crop_ms: f64,
+    /// Crop + normalise + fast forward of one frame, ms.
+    pub end_to_end_fast_ms: f64,
+    /// Crop + normalise + burn forward of one frame, ms.
+    pub end_to_end_burn_ms: f64,
+    /// Largest |fast - burn| over the batch-64 outputs.
+    pub max_abs_diff: f32,
+}
+
+/// Name of the instruction set [`FastNet::forward`] dispatches to on this CPU.
+pub fn simd_name() -> &'static str {
+    match pulp::Arch::new() {
+        #[cfg(target_arch = "x86_64")]
+        pulp::Arch::V4(_) => "x86-64-v4 (AVX-512)",
+        #[allow(unreachable_patterns)]
+        _ => "scalar",
+    }
+}
+
+fn median_ms(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2] * 1e3
+}
+
+fn time_ms(reps: usize, mut f: impl FnMut()) -> f64 {
+    for _ in 0..reps.div_ceil(10).max(2) {
+        f();
+    }
+    median_ms(
+        (0..reps)
+            .map(|_| {
+                let t0 = std::time::Instant::now();
+                f();
+                t0.elapsed().as_secs_f64()
+            })
+            .collect(),
+    )
+}
+
+/// Speed of the fast engine against burn's forward on `net` (same weights, same inputs):
+/// batch 1 on the calling thread, batch 64 in the current rayon pool, and end to end
+/// (crop + normalise + forward) on `frame`. `reps` timed repetitions per batch-1 figure
+/// (a tenth of that, at least 3, for batch 64).
+pub fn bench(
+    net: &HeadPoseNet,
+    cfg: &HeadPoseNetConfig,
+    device: &burn::tensor::Device,
+    frame: (
+        &headpose_core::DepthImage,
+        &headpose_core::Intrinsics,
+        &crate::preprocess::CropSpec,
+    ),
+    reps: usize,
+) -> Result<BenchReport> {
+    use burn::tensor::TensorData;
+    let fast = FastNet::from_burn(net, cfg)?;
+    let n = fast.input_len();
+    let s = cfg.input_size;
+    let (depth, k, spec) = frame;
+    let x1 = crate::preprocess::network_input(depth, k, spec)?;
+    let x64: Vec<f32> = (0..64)
+        .flat_map(|i| x1.iter().map(move |v| v + 0.01 * ((i * 7919) % 13) as f32))
+        .collect();
+    let burn_fwd = |x: &[f32], b: usize| -> Vec<f32> {
+        let t = Tensor::<4>::from_data(TensorData::new(x.to_vec(), [b, 1, s, s]), device);
+        net.forward(t)
+            .into_data()
+            .convert::<f32>()
+            .try_to_vec::<f32>()
+            .unwrap_or_default()
+    };
+    let mut scratch = Scratch::default();
+    let fast_batch1_ms = time_ms(reps, || {
+        std::hint::black_box(fast.forward(&x1, &mut scratch));
+    });
+    let burn_batch1_ms = time_ms(reps, || {
+        std::hint::black_box(burn_fwd(&x1, 1));
+    });
+    let r64 = (reps / 10).max(3);
+    let fast64 = time_ms(r64, || {
+        std::hint::black_box(fast.forward_batch(&x64));
+    });
+    let burn64 = time_ms(r64, || {
+        std::hint::black_box(burn_fwd(&x64, 64));
+    });
+    let crop_ms = time_ms(reps, || {
+        std::hint::black_box(crate::preprocess::network_input(depth, k, spec).ok());
+    });
+    let end_to_end_fast_ms = time_ms(reps, || {
+        if let Ok(x) = crate::preprocess::network_input(depth, k, spec) {
+            std::hint::black_box(fast.forward(&x, &mut scratch));
+        }
+    });
+    let end_to_end_burn_ms = time_ms(reps, || {
+        if let Ok(x) = crate::preprocess::network_input(depth, k, spec) {
+            std::hint::black_box(burn_fwd(&x, 1));
+        }
+    });
+    let a = fast.forward_batch(&x64);
+    let b = burn_fwd(&x64, 64);
+    let max_abs_diff = a
+        .iter()
+        .flatten()
+        .zip(&b)
+        .fold(0.0f32, |m, (x, y)| m.max((x - y).abs()));
+    debug_assert_eq!(x64.len(), 64 * n);
+    Ok(BenchReport {
+        threads: rayon::current_num_threads(),
+        reps,
+        simd: simd_name(),
+        fast_batch1_ms,
+        burn_batch1_ms,
+        fast_batch64_frames_per_s: 64e3 / fast64,
+        burn_batch64_frames_per_s: 64e3 / burn64,
+        crop_ms,
+        end_to_end_fast_ms,
+        end_to_end_burn_ms,
+        max_abs_diff,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use burn::tensor::{Device, Distribution, TensorData};
+
+    #[test]
+    fn tanh_approx_is_tanh() {
+        let mut worst = 0.0f32;
+        let n = 200_000;
+        for i in 0..=n {
+            let x = -12.0 + 24.0 * i as f32 / n as f32;
+            worst = worst.max((tanh_approx(x) - x.tanh()).abs());
+        }
+        for x in [0.0f32, 1e-8, -1e-8, 3.9e-4, 4e-4, 1e4, -1e4, 7.9, -7.9] {
+            worst = worst.max((tanh_approx(x) - x.tanh()).abs());
+        }
+        assert!(worst < 1e-6, "max abs error {worst}");
+        // Odd, bounded, monotone at the clamp.
+        assert_eq!(tanh_approx(-0.3), -tanh_approx(0.3));
+        assert!(tanh_approx(1e30) <= 1.0 && tanh_approx(-1e30) >= -1.0);
+    }
+
+    fn burn_forward(net: &HeadPoseNet, x: &[f32], n: usize, device: &Device) -> Vec<f32> {
+        let t = Tensor::<4>::from_data(TensorData::new(x.to_vec(), [n, 1, 64, 64]), device);
+        net.forward(t).into_data().try_to_vec::<f32>().unwrap()
+    }
+
+    fn check(exp_tanh: bool, seed: u64) {
+        let device = Device::flex();
+        device.seed(seed);
+        let cfg = HeadPoseNetConfig::new().with_exp_tanh(exp_tanh);
+        let net = cfg.init(&device);
+        let fast = FastNet::from_burn(&net, &cfg).unwrap();
+        let n = 5;
+        let x = Tensor::<4>::random([n, 1, 64, 64], Distribution::Normal(0.0, 1.0), &device)
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
+        let want = burn_forward(&net, &x, n, &device);
+        let got = fast.forward_batch(&x);
+        let mut scratch = Scratch::default();
+        let mut worst = 0.0f32;
+        for i in 0..n {
+            let one = fast.forward(&x[i * 4096..(i + 1) * 4096], &mut scratch);
+            assert_eq!(one, got[i], "batch and single frame differ");
+            for k in 0..3 {
+                worst = worst.max((got[i][k] - want[i * 3 + k]).abs());
+            }
+        }
+        // Outputs of a random network are small; also make sure they are not all ~0.
+        let spread = want.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+        assert!(spread > 1e-3, "degenerate outputs {want:?}");
+        assert!(worst < 1e-4, "max abs diff {worst} (exp_tanh {exp_tanh})");
+    }
+
+    #[test]
+    fn matches_burn_on_random_weights() {
+        check(true, 1);
+        check(false, 2);
+        check(true, 3);
+    }
+
+    #[test]
+    fn matches_burn_with_large_weights() {
+        // Scale every parameter up so that the tanh layers saturate and pre-activations are
+        // large: the harder case for the tanh approximation and accumulation order.
+        let device = Device::flex();
+        device.seed(7);
+        let cfg = HeadPoseNetConfig::new();
+        let net = cfg.init(&device);
+        let net = burn::module::Module::map(net, &mut Scale(3.0));
+        let fast = FastNet::from_burn(&net, &cfg).unwrap();
+        let x = Tensor::<4>::random([3, 1, 64, 64], Distribution::Normal(0.0, 2.0), &device)
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
+        let want = burn_forward(&net, &x, 3, &device);
+        let got = fast.forward_batch(&x);
+        for i in 0..3 {
+            for k in 0..3 {
+                let d = (got[i][k] - want[i * 3 + k]).abs();
+                assert!(d < 1e-4 * want[i * 3 + k].abs().max(1.0), "{d}");
+            }
+        }
+    }
+
+    struct Scale(f32);
+    impl burn::module::ModuleMapper for Scale {
+        fn map_float<const D: usize>(
+            &mut self,
+            param: burn::module::Param<Tensor<D>>,
+        ) -> burn::module::Param<Tensor<D>> {
+            let s = self.0;
+            param.map(|t| t.mul_scalar(s))
+        }
+    }
+
+    #[test]
+    fn rejects_a_network_of_another_shape() {
+        let device = Device::flex();
+        let cfg = HeadPoseNetConfig::new();
+        let net = cfg.init(&device);
+        let bad = cfg.clone().with_input_size(72);
+        assert!(FastNet::from_burn(&net, &bad).is_err());
+    }
+}
