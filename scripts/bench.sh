@@ -61,8 +61,8 @@ put() { printf '%s\t%s\t%s\t%s\t%s\n' "$@" >>"$RES"; }
 
 # --- build -------------------------------------------------------------------------------------
 log "building (release) into $TARGET"
-cargo build --release --locked -p headpose-gen --bin gen >&2
-cargo build --release --locked -p headpose-train --example bench >&2
+# One cargo invocation for both (separate ones resolve burn's features differently and rebuild it).
+cargo build --release --locked -p headpose-gen --bin gen -p headpose-train --example bench >&2
 GEN="$TARGET/release/gen"
 RBENCH="$TARGET/release/examples/bench"
 

@@ -1,21 +1,78 @@
 //! Speed of the network on a backend: `cargo run --release -p headpose-train --example bench`.
-//! Threads: `RAYON_NUM_THREADS=1` for one core. Prints medians.
+//! Threads: `RAYON_NUM_THREADS=1` for one core. Prints medians, each figure also as a
+//! `RESULT<TAB>key<TAB>value` line for `scripts/bench.sh` (which compares them with the PyTorch
+//! reference `scripts/torch_bench.py` on the same data).
+//!
+//! Environment:
+//! - `BENCH_REPS` (default 20): timed repetitions of each batch-64 figure (10x that at batch 1);
+//! - `BENCH_DATA=DIR`: a dataset folder written by `gen` (at least 128 frames). Its frames are the
+//!   inputs of every figure (else random normal inputs), and it adds the end-to-end figure: crop +
+//!   normalise (`preprocess::network_input`) + the network at batch 1, a decoded depth frame in;
+//! - `BENCH_EXPORT=FILE`: write the 128 network inputs and targets used here to FILE (u32 LE count
+//!   `n`, then `n x 64 x 64` f32 LE inputs, then `n x 3` f32 LE targets), the reference's input;
+//! - `BENCH_NATIVE_TANH=1`: burn's tanh instead of `1 - 2 / (exp(2x) + 1)`;
+//! - `BENCH_ACT=1`: also time the activation candidates on 1.73 M elements;
+//! - `BENCH_ONLY=a,b`: only these figures, of `infer1`, `infer64`, `e2e`, `train-single`,
+//!   `train-siamese` (to profile one of them).
+//!
+//! The training step is `train`'s: two weight-shared passes (Siamese) or one, `L_cnn1 + L_cnn2 +
+//! L_siam` summed over the batch and divided by its size, the loss read back to the host, SGD with
+//! [`TrainConfig`]'s momentum, dampening, weight decay and per-parameter gradient-norm clipping.
 
+use std::io::Write;
+use std::path::Path;
 use std::time::Instant;
 
+use anyhow::{Context, Result, bail};
+use burn::grad_clipping::GradientClippingConfig;
 use burn::module::Module;
 use burn::optim::decay::WeightDecayConfig;
 use burn::optim::momentum::MomentumConfig;
 use burn::optim::{GradientsParams, SgdConfig};
-use burn::tensor::{Distribution, Tensor};
-use headpose_train::{BackendKind, HeadPoseNetConfig};
+use burn::tensor::{Device, Distribution, Tensor, TensorData};
+use headpose_core::{Dataset, DepthImage, FrameLabel};
+use headpose_train::preprocess::{CropSpec, INPUT_SIZE, network_input};
+use headpose_train::{BackendKind, HeadPoseNetConfig, TrainConfig};
+
+/// Frames used from `BENCH_DATA`: two batches of 64 (the Siamese pair's two sides).
+const FRAMES: usize = 128;
+const PIXELS: usize = INPUT_SIZE * INPUT_SIZE;
 
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
 }
 
-fn main() -> anyhow::Result<()> {
+fn result(key: &str, value: f64) {
+    println!("RESULT\t{key}\t{value:.6}");
+}
+
+fn spec(l: &FrameLabel) -> CropSpec {
+    CropSpec {
+        center_px: l.center_px,
+        z_mm: l.center_mm[2],
+    }
+}
+
+/// Network inputs (`FRAMES x 64 x 64`) and targets (`FRAMES x 3`, degrees / scale).
+struct Inputs {
+    x: Vec<f32>,
+    t: Vec<f32>,
+}
+
+fn export(path: &Path, inp: &Inputs) -> Result<()> {
+    let mut f = std::io::BufWriter::new(
+        std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?,
+    );
+    f.write_all(&(FRAMES as u32).to_le_bytes())?;
+    for v in inp.x.iter().chain(&inp.t) {
+        f.write_all(&v.to_le_bytes())?;
+    }
+    f.flush()?;
+    Ok(())
+}
+
+fn main() -> Result<()> {
     let backend = match std::env::args().nth(1).as_deref() {
         Some("wgpu") => BackendKind::Wgpu,
         Some("tch") => BackendKind::Tch,
@@ -38,6 +95,75 @@ fn main() -> anyhow::Result<()> {
         cfg.multiply_adds()
     );
     let sync = |t: Tensor<2>| t.into_data();
+    let only = std::env::var("BENCH_ONLY").ok();
+    let want = |name: &str| {
+        only.as_deref()
+            .is_none_or(|o| o.split(',').any(|w| w == name))
+    };
+
+    // The frames of BENCH_DATA: decoded once (PNG decoding is not part of any figure).
+    let frames: Option<(Vec<DepthImage>, Vec<FrameLabel>)> = match std::env::var_os("BENCH_DATA") {
+        Some(dir) => {
+            let ds = Dataset::open(&dir)
+                .with_context(|| format!("BENCH_DATA {}", Path::new(&dir).display()))?;
+            if ds.len() < FRAMES {
+                bail!(
+                    "BENCH_DATA {} holds {} frames; the benchmark needs {FRAMES}",
+                    ds.root.display(),
+                    ds.len()
+                );
+            }
+            let labels: Vec<FrameLabel> = ds.labels[..FRAMES].to_vec();
+            let depths = labels
+                .iter()
+                .map(|l| ds.load_depth(l))
+                .collect::<Result<Vec<_>, _>>()?;
+            Some((depths, labels))
+        }
+        None => None,
+    };
+    let inputs = match &frames {
+        Some((depths, labels)) => {
+            let mut x = Vec::with_capacity(FRAMES * PIXELS);
+            let mut t = Vec::with_capacity(FRAMES * 3);
+            for (d, l) in depths.iter().zip(labels) {
+                x.extend(network_input(d, &l.intrinsics, &spec(l))?);
+                let e = l.euler_project();
+                t.extend([e.pitch, e.yaw, e.roll].map(|a| (a / cfg.angle_scale_deg) as f32));
+            }
+            Inputs { x, t }
+        }
+        None => {
+            let r = |shape: [usize; 2], d: Distribution| {
+                Tensor::<2>::random(shape, d, &device)
+                    .into_data()
+                    .try_to_vec::<f32>()
+                    .expect("f32")
+            };
+            Inputs {
+                x: r([FRAMES, PIXELS], Distribution::Normal(0.0, 1.0)),
+                t: r([FRAMES, 3], Distribution::Uniform(-1.0, 1.0)),
+            }
+        }
+    };
+    if let Some(path) = std::env::var_os("BENCH_EXPORT") {
+        export(Path::new(&path), &inputs)?;
+    }
+    let x4 = |from: usize, n: usize, dev: &Device| -> Tensor<4> {
+        Tensor::from_data(
+            TensorData::new(
+                inputs.x[from * PIXELS..(from + n) * PIXELS].to_vec(),
+                [n, 1, INPUT_SIZE, INPUT_SIZE],
+            ),
+            dev,
+        )
+    };
+    let t2 = |from: usize, n: usize, dev: &Device| -> Tensor<2> {
+        Tensor::from_data(
+            TensorData::new(inputs.t[from * 3..(from + n) * 3].to_vec(), [n, 3]),
+            dev,
+        )
+    };
 
     if std::env::var("BENCH_ACT").is_ok() {
         let a = Tensor::<4>::random([64, 30, 30, 30], Distribution::Normal(0.0, 1.0), &device);
@@ -63,48 +189,99 @@ fn main() -> anyhow::Result<()> {
         });
     }
 
-    // Inference, batch 1.
-    let x1 = Tensor::<4>::random([1, 1, 64, 64], Distribution::Normal(0.0, 1.0), &device);
-    for _ in 0..10 {
-        sync(net.forward(x1.clone()));
+    // Inference, batch 1 (cycling through the frames).
+    if want("infer1") {
+        let singles: Vec<Tensor<4>> = (0..FRAMES).map(|i| x4(i, 1, &device)).collect();
+        for x in singles.iter().take(10) {
+            sync(net.forward(x.clone()));
+        }
+        let mut t = Vec::new();
+        for i in 0..reps * 10 {
+            let t0 = Instant::now();
+            sync(net.forward(singles[i % FRAMES].clone()));
+            t.push(t0.elapsed().as_secs_f64());
+        }
+        let b1 = median(t);
+        println!(
+            "inference batch 1: {:.3} ms a frame (median of {})",
+            b1 * 1e3,
+            reps * 10
+        );
+        result("infer_b1_ms", b1 * 1e3);
     }
-    let mut t = Vec::new();
-    for _ in 0..reps * 10 {
-        let t0 = Instant::now();
-        sync(net.forward(x1.clone()));
-        t.push(t0.elapsed().as_secs_f64());
-    }
-    println!(
-        "inference batch 1: {:.3} ms a frame (median of {})",
-        median(t) * 1e3,
-        reps * 10
-    );
 
     // Inference, batch 64.
-    let x64 = Tensor::<4>::random([64, 1, 64, 64], Distribution::Normal(0.0, 1.0), &device);
-    sync(net.forward(x64.clone()));
-    let mut t = Vec::new();
-    for _ in 0..reps {
-        let t0 = Instant::now();
-        sync(net.forward(x64.clone()));
-        t.push(t0.elapsed().as_secs_f64());
+    if want("infer64") {
+        let x64 = [x4(0, 64, &device), x4(64, 64, &device)];
+        sync(net.forward(x64[0].clone()));
+        let mut t = Vec::new();
+        for i in 0..reps {
+            let t0 = Instant::now();
+            sync(net.forward(x64[i % 2].clone()));
+            t.push(t0.elapsed().as_secs_f64());
+        }
+        let b64 = 64.0 / median(t);
+        println!("inference batch 64: {b64:.0} frames/s");
+        result("infer_b64_fps", b64);
     }
-    println!("inference batch 64: {:.0} frames/s", 64.0 / median(t));
 
-    // Training steps.
+    // End to end, batch 1: a decoded depth frame in, the three angles out.
+    if let Some((depths, labels)) = frames.as_ref().filter(|_| want("e2e")) {
+        let (mut crop_t, mut e2e_t) = (Vec::new(), Vec::new());
+        for i in 0..reps * 10 + 10 {
+            let (d, l) = (&depths[i % FRAMES], &labels[i % FRAMES]);
+            let t0 = Instant::now();
+            let x = network_input(d, &l.intrinsics, &spec(l))?;
+            let t1 = Instant::now();
+            let y = net
+                .forward(Tensor::from_data(
+                    TensorData::new(x, [1, 1, INPUT_SIZE, INPUT_SIZE]),
+                    &device,
+                ))
+                .into_data();
+            std::hint::black_box(y);
+            if i >= 10 {
+                crop_t.push((t1 - t0).as_secs_f64());
+                e2e_t.push(t0.elapsed().as_secs_f64());
+            }
+        }
+        let (c, e) = (median(crop_t), median(e2e_t));
+        println!(
+            "end to end, batch 1: {:.3} ms a frame (crop + normalise {:.3} ms)",
+            e * 1e3,
+            c * 1e3
+        );
+        result("crop_ms", c * 1e3);
+        result("e2e_ms", e * 1e3);
+    }
+
+    // Training steps, as `train` takes them (its default optimiser settings).
+    let tc = TrainConfig::new();
     let ad = device.clone().autodiff();
     let mut net = cfg.init(&ad);
     let mut optim = SgdConfig::new()
         .with_momentum(Some(
-            MomentumConfig::new().with_momentum(0.9).with_dampening(0.0),
+            MomentumConfig::new()
+                .with_momentum(tc.momentum)
+                .with_dampening(tc.dampening)
+                .with_nesterov(false),
         ))
-        .with_weight_decay(Some(WeightDecayConfig::new(5e-4)))
+        .with_weight_decay(Some(WeightDecayConfig::new(tc.weight_decay as f32)))
+        .with_gradient_clipping(
+            tc.grad_clip_norm
+                .map(|n| GradientClippingConfig::Norm(n as f32)),
+        )
         .init();
-    let xa = Tensor::<4>::random([64, 1, 64, 64], Distribution::Normal(0.0, 1.0), &ad);
-    let xb = Tensor::<4>::random([64, 1, 64, 64], Distribution::Normal(0.0, 1.0), &ad);
-    let ta = Tensor::<2>::random([64, 3], Distribution::Uniform(-1.0, 1.0), &ad);
-    let tb = Tensor::<2>::random([64, 3], Distribution::Uniform(-1.0, 1.0), &ad);
+    let (xa, xb) = (x4(0, 64, &ad), x4(64, 64, &ad));
+    let (ta, tb) = (t2(0, 64, &ad), t2(64, 64, &ad));
     for siamese in [false, true] {
+        if !want(if siamese {
+            "train-siamese"
+        } else {
+            "train-single"
+        }) {
+            continue;
+        }
         let mut t = Vec::new();
         for i in 0..reps.max(3) + 2 {
             let t0 = Instant::now();
@@ -118,8 +295,10 @@ fn main() -> anyhow::Result<()> {
                 loss = loss + (d2.clone() * d2).sum() + (ds.clone() * ds).sum();
             }
             let loss = loss.div_scalar(64.0);
+            let lv: f32 = loss.clone().into_scalar::<f32>();
+            std::hint::black_box(lv);
             let grads = GradientsParams::from_grads(loss.backward(), &net);
-            net = optim.step(0.001, net, grads);
+            net = optim.step(tc.lr_end, net, grads);
             let _ = net.conv1.weight.val().into_data();
             if i >= 2 {
                 t.push(t0.elapsed().as_secs_f64());
@@ -132,8 +311,10 @@ fn main() -> anyhow::Result<()> {
                 64.0 / s,
                 128.0 / s
             );
+            result("train_siam_pps", 64.0 / s);
         } else {
             println!("training, batch 64: {:.0} samples/s", 64.0 / s);
+            result("train_single_sps", 64.0 / s);
         }
     }
     let _ = net.valid();
