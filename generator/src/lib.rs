@@ -9,6 +9,7 @@ pub mod frame;
 pub mod gpu;
 pub mod head;
 pub mod ict;
+pub mod layout;
 pub mod mesh;
 pub mod raster;
 pub mod report;

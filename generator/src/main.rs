@@ -9,6 +9,7 @@ use headgen::background::Look;
 use headgen::bench::{Stage, measure};
 use headgen::config::GenConfig;
 use headgen::head::{ExpressionSampling, HeadSource};
+use headgen::layout::{self, Layout};
 use headgen::sample::{Placement, PoseDistribution, Range};
 use headgen::scene::SceneParams;
 use headgen::sensor::Sensor;
@@ -79,7 +80,7 @@ struct SceneArgs {
     #[arg(long, default_value = "default", env = "HEADPOSE_MESHES")]
     meshes: String,
     /// Camera: kinect-v1 (Biwi), ict3dhp, kinect-v2, or custom:fx,fy,cx,cy,width,height
-    /// [default: kinect-v1; kinect-v2 with --sensor kinect-v2].
+    /// [default: kinect-v1; ict3dhp with --layout ict3dhp].
     #[arg(long)]
     camera: Option<CameraPreset>,
     /// Sensor model: kinect-v1 (structured light, Biwi's), kinect-v2 (time of flight; camera
@@ -156,6 +157,12 @@ struct GenArgs {
     /// Also write the ideal float depth (mm) as EXR beside each PNG.
     #[arg(long)]
     exr: bool,
+    /// Folder layout: gen (the project's: PNG + labels.jsonl; shardable, resumable), biwi
+    /// (NN/frame_XXXXX_depth.bin + pose.txt + depth.cal, one sequence per identity) or ict3dhp
+    /// (NN/depthAligned/*.png + polhemusNorm.csv, one identity per sequence 02..20). The real
+    /// layouts are written whole into a hidden folder and renamed into place when complete.
+    #[arg(long, value_enum, default_value_t = Layout::Gen)]
+    layout: Layout,
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -246,6 +253,7 @@ fn build_config(
     count: u64,
     seed: u64,
     exr: bool,
+    layout: Layout,
 ) -> Result<(GenConfig, HeadSource)> {
     let name = if scene.clean { "clean" } else { &scene.sensor };
     let mut sensor = Sensor::named(name)
@@ -267,7 +275,7 @@ fn build_config(
     }
     let camera = scene.camera.unwrap_or(match sensor {
         Sensor::KinectV2(_) => CameraPreset::KinectV2,
-        _ => CameraPreset::KinectV1,
+        _ => layout.default_camera(),
     });
     let intrinsics = camera.intrinsics();
     let mut identities = parse_identities(&scene.identities)?;
@@ -322,7 +330,22 @@ fn gen_dataset(a: GenArgs) -> Result<()> {
             .build_global()
             .context("setting up worker threads")?;
     }
-    let (cfg, source) = build_config(&a.scene, count, a.seed, a.exr)?;
+    let (cfg, source) = build_config(&a.scene, count, a.seed, a.exr, a.layout)?;
+    if a.layout != Layout::Gen {
+        if a.shard.is_some() {
+            bail!("--shard needs --layout gen (the real layouts are written whole)");
+        }
+        if a.exr {
+            bail!("--exr needs --layout gen (the real layouts have no place for it)");
+        }
+        if a.renderer != RendererArg::Cpu {
+            bail!(
+                "--layout {} renders on the CPU: drop --renderer",
+                a.layout.name()
+            );
+        }
+        layout::check(&cfg, a.layout).map_err(anyhow::Error::msg)?;
+    }
     let shard = a.shard.unwrap_or(Shard::ALL);
     let mut renderer = frame_renderer(a.renderer, &cfg)?;
     let bar = if a.quiet {
@@ -337,8 +360,11 @@ fn gen_dataset(a: GenArgs) -> Result<()> {
         bar.set_length(total);
         bar.set_position(done);
     };
-    let summary = generate_with(&cfg, &source, &out, shard, &progress, &mut renderer)
-        .with_context(|| format!("writing the dataset into {}", out.display()))?;
+    let summary = match a.layout {
+        Layout::Gen => generate_with(&cfg, &source, &out, shard, &progress, &mut renderer),
+        other => layout::export(&cfg, &source, &out, other, &progress),
+    }
+    .with_context(|| format!("writing the dataset into {}", out.display()))?;
     bar.finish_and_clear();
     if summary.resumed > 0 {
         println!("resumed: {} frames were already there", summary.resumed);
@@ -350,7 +376,13 @@ fn gen_dataset(a: GenArgs) -> Result<()> {
         summary.frames_per_second(),
         human_bytes(summary.bytes_on_disk),
         out.display(),
-        summary.labels_path.file_name().unwrap().to_string_lossy()
+        match a.layout {
+            Layout::Gen => summary
+                .labels_path
+                .file_name()
+                .map_or(String::new(), |n| n.to_string_lossy().into_owned()),
+            other => format!("{} layout", other.name()),
+        }
     );
     Ok(())
 }
@@ -367,7 +399,7 @@ fn human_bytes(b: u64) -> String {
 }
 
 fn bench(b: BenchArgs) -> Result<()> {
-    let (cfg, source) = build_config(&b.scene, b.frames, 1, false)?;
+    let (cfg, source) = build_config(&b.scene, b.frames, 1, false, Layout::Gen)?;
     println!(
         "gen bench: {} ({} triangles), {}x{}, sensor {}, {} frames per figure, {} cores",
         source.name,

@@ -6,7 +6,9 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use burn::config::Config;
-use headpose_core::{Dataset, FrameLabel};
+use headpose_core::{Dataset, DepthImage, FrameLabel};
+use headpose_realdata::biwi::{BiwiDataset, BiwiOptions, Skipped};
+use headpose_realdata::ict3dhp::{IctDataset, IctOptions};
 use indicatif::{ProgressBar, ProgressStyle};
 use rand::Rng;
 use rand::seq::SliceRandom;
@@ -132,15 +134,146 @@ fn progress(len: u64, msg: &str, show: bool) -> ProgressBar {
     pb
 }
 
+/// Where frames come from: a `gen` folder, or a real dataset (or generated data written in
+/// its layout by `gen --layout`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Source {
+    /// A dataset folder written by `gen` (labels + 16-bit PNG depth).
+    Generated(PathBuf),
+    /// Biwi Kinect Head Pose (`hpdb/NN/`, `faces_0/NN/`, `NN/`, or one folder of frames);
+    /// `sequences: None` = all present.
+    Biwi {
+        biwi: PathBuf,
+        sequences: Option<Vec<u32>>,
+    },
+    /// ICT-3DHP (`NN/depthAligned/`, `NN/polhemusNorm.csv`).
+    Ict3dhp {
+        ict3dhp: PathBuf,
+        sequences: Option<Vec<u32>>,
+    },
+}
+
+impl Source {
+    pub fn root(&self) -> &Path {
+        match self {
+            Source::Generated(p) => p,
+            Source::Biwi { biwi, .. } => biwi,
+            Source::Ict3dhp { ict3dhp, .. } => ict3dhp,
+        }
+    }
+
+    /// The same source with its root made absolute (what a run records to recognise its data).
+    pub fn canonical(&self) -> Source {
+        let abs = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
+        match self {
+            Source::Generated(p) => Source::Generated(abs(p)),
+            Source::Biwi { biwi, sequences } => Source::Biwi {
+                biwi: abs(biwi),
+                sequences: sequences.clone(),
+            },
+            Source::Ict3dhp { ict3dhp, sequences } => Source::Ict3dhp {
+                ict3dhp: abs(ict3dhp),
+                sequences: sequences.clone(),
+            },
+        }
+    }
+
+    /// Open the source: its frames' labels and a way to read their depth.
+    pub fn open(&self, skip_corrupt: bool) -> Result<Opened> {
+        Ok(match self {
+            Source::Generated(dir) => {
+                if !dir.is_dir() {
+                    bail!("dataset folder {} does not exist", dir.display());
+                }
+                let ds = Dataset::open(dir)
+                    .with_context(|| format!("opening dataset {}", dir.display()))?;
+                Opened {
+                    labels: ds.labels.clone(),
+                    skipped: Vec::new(),
+                    notes: Vec::new(),
+                    reader: Reader::Generated(ds),
+                }
+            }
+            Source::Biwi { biwi, sequences } => {
+                let opts = BiwiOptions {
+                    skip_corrupt,
+                    sequences: sequences.clone(),
+                    ..BiwiOptions::default()
+                };
+                let ds = BiwiDataset::open_with(biwi, &opts)
+                    .with_context(|| format!("opening the Biwi dataset at {}", biwi.display()))?;
+                Opened {
+                    labels: ds.labels(),
+                    skipped: ds.skipped.clone(),
+                    notes: Vec::new(),
+                    reader: Reader::Biwi(ds),
+                }
+            }
+            Source::Ict3dhp { ict3dhp, sequences } => {
+                let opts = IctOptions {
+                    skip_corrupt,
+                    sequences: sequences.clone(),
+                    ..IctOptions::default()
+                };
+                let ds = IctDataset::open_with(ict3dhp, &opts).with_context(|| {
+                    format!("opening the ICT-3DHP dataset at {}", ict3dhp.display())
+                })?;
+                Opened {
+                    labels: ds.labels(),
+                    skipped: ds.skipped.clone(),
+                    notes: ds.notes.clone(),
+                    reader: Reader::Ict3dhp(ds),
+                }
+            }
+        })
+    }
+}
+
+impl From<PathBuf> for Source {
+    fn from(p: PathBuf) -> Source {
+        Source::Generated(p)
+    }
+}
+
+/// Reads the depth of a source's frames.
+#[derive(Debug)]
+pub enum Reader {
+    Generated(Dataset),
+    Biwi(BiwiDataset),
+    Ict3dhp(IctDataset),
+}
+
+impl Reader {
+    pub fn load_depth(&self, label: &FrameLabel) -> Result<DepthImage> {
+        Ok(match self {
+            Reader::Generated(ds) => ds.load_depth(label)?,
+            Reader::Biwi(ds) => ds.load_depth(label)?,
+            Reader::Ict3dhp(ds) => ds.load_depth(label)?,
+        })
+    }
+}
+
+/// An opened [`Source`].
+#[derive(Debug)]
+pub struct Opened {
+    pub labels: Vec<FrameLabel>,
+    /// Files left out while opening (with `skip_corrupt`).
+    pub skipped: Vec<Skipped>,
+    /// What the loader wants the user to know (missing sequences, naming found).
+    pub notes: Vec<String>,
+    pub reader: Reader,
+}
+
 /// Crop one labelled frame (wide crop) and measure its centre offset.
-pub fn crop_frame(ds: &Dataset, label: &FrameLabel) -> Result<(Vec<u16>, f32)> {
-    let depth = ds.load_depth(label)?;
+pub fn crop_frame(reader: &Reader, label: &FrameLabel) -> Result<(Vec<u16>, f32)> {
+    let depth = reader.load_depth(label)?;
     let spec = CropSpec {
         center_px: label.center_px,
         z_mm: label.center_mm[2],
     };
     let wide = preprocess::crop(&depth, &label.intrinsics, &spec, WIDE_FACTOR, WIDE_SIZE)
-        .with_context(|| format!("frame {} of {}", label.id, ds.root.display()))?;
+        .with_context(|| format!("frame {} ({})", label.id, label.file))?;
     let offset = preprocess::median_depth_around(&depth, label.center_px[0], label.center_px[1], 3)
         .map(|m| (label.center_mm[2] - m) as f32)
         .unwrap_or(f32::NAN);
@@ -158,21 +291,52 @@ pub fn load(
     if dirs.is_empty() {
         bail!("no dataset folder given (--data DIR)");
     }
+    let sources: Vec<Source> = dirs.iter().cloned().map(Source::from).collect();
+    Ok(load_sources(&sources, cache_dir, max_frames, show_progress, false)?.0)
+}
+
+/// Load sources (generated folders or real datasets) as [`load`] does. With `skip_corrupt`,
+/// frames whose files are missing or corrupt are left out and returned with the reason;
+/// otherwise the first one is the error.
+pub fn load_sources(
+    sources: &[Source],
+    cache_dir: Option<&Path>,
+    max_frames: Option<usize>,
+    show_progress: bool,
+    skip_corrupt: bool,
+) -> Result<(CropStore, Vec<Skipped>)> {
+    if sources.is_empty() {
+        bail!("no dataset given");
+    }
     let mut store = CropStore::default();
-    for (di, dir) in dirs.iter().enumerate() {
-        if !dir.is_dir() {
-            bail!("dataset folder {} does not exist", dir.display());
+    let mut skipped = Vec::new();
+    for (di, src) in sources.iter().enumerate() {
+        let opened = src.open(skip_corrupt)?;
+        skipped.extend(opened.skipped.iter().cloned());
+        if show_progress {
+            for n in &opened.notes {
+                eprintln!("{}: {n}", src.root().display());
+            }
         }
-        let ds =
-            Dataset::open(dir).with_context(|| format!("opening dataset {}", dir.display()))?;
-        if ds.is_empty() {
-            bail!("dataset {} has no labelled frames", dir.display());
+        if opened.labels.is_empty() {
+            bail!("dataset {} has no labelled frames", src.root().display());
         }
-        let labels = subsample(&ds.labels, max_frames);
+        let labels = subsample(&opened.labels, max_frames);
         let key = cache_key(&labels)?;
         let cache_file = cache_dir.map(|c| c.join(format!("crops-{key:016x}.bin")));
         let (meta, wide) = match cache_file.as_deref().map(read_cache) {
-            Some(Ok(Some((mut meta, wide)))) if meta.len() == labels.len() => {
+            Some(Ok(Some((mut meta, wide))))
+                if meta.len() == labels.len() || (skip_corrupt && meta.len() < labels.len()) =>
+            {
+                if meta.len() < labels.len() {
+                    skipped.push(Skipped {
+                        path: src.root().to_path_buf(),
+                        reason: format!(
+                            "{} frames were left out as corrupt when the crop cache was built",
+                            labels.len() - meta.len()
+                        ),
+                    });
+                }
                 for m in &mut meta {
                     m.dataset = di as u16;
                 }
@@ -183,7 +347,7 @@ pub fn load(
                 let results: Vec<Result<(Vec<u16>, f32)>> = labels
                     .par_iter()
                     .map(|l| {
-                        let r = crop_frame(&ds, l);
+                        let r = crop_frame(&opened.reader, l);
                         pb.inc(1);
                         r
                     })
@@ -192,7 +356,17 @@ pub fn load(
                 let mut meta = Vec::with_capacity(labels.len());
                 let mut wide = Vec::with_capacity(labels.len() * WIDE_PIXELS);
                 for (l, r) in labels.iter().zip(results) {
-                    let (w, offset) = r?;
+                    let (w, offset) = match r {
+                        Ok(v) => v,
+                        Err(e) if skip_corrupt => {
+                            skipped.push(Skipped {
+                                path: src.root().join(&l.file),
+                                reason: format!("{e:#}"),
+                            });
+                            continue;
+                        }
+                        Err(e) => return Err(e),
+                    };
                     wide.extend_from_slice(&w);
                     meta.push(FrameMeta {
                         dataset: di as u16,
@@ -209,11 +383,11 @@ pub fn load(
                 (meta, wide)
             }
         };
-        store.roots.push(dir.clone());
+        store.roots.push(src.root().to_path_buf());
         store.meta.extend(meta);
         store.wide.extend(wide);
     }
-    Ok(store)
+    Ok((store, skipped))
 }
 
 fn write_cache(path: &Path, meta: &[FrameMeta], wide: &[u16]) -> Result<()> {
@@ -317,6 +491,27 @@ pub fn split_by_identity(
         }
     }
     Ok((train, val, val_ids))
+}
+
+/// Split frame indices into (train, validation) with the given identities held out (at least
+/// one frame on each side).
+pub fn split_by_identities(
+    meta: &[FrameMeta],
+    val_ids: &[u32],
+) -> Result<(Vec<usize>, Vec<usize>, Vec<u32>)> {
+    let (val, train): (Vec<usize>, Vec<usize>) =
+        (0..meta.len()).partition(|&i| val_ids.contains(&meta[i].identity));
+    if val.is_empty() || train.is_empty() {
+        bail!(
+            "holding out identities {val_ids:?} leaves {} training and {} validation frames:              both sides need frames",
+            train.len(),
+            val.len()
+        );
+    }
+    let mut ids = val_ids.to_vec();
+    ids.sort_unstable();
+    ids.dedup();
+    Ok((train, val, ids))
 }
 
 /// Augmentation (training only).

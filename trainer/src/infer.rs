@@ -302,6 +302,7 @@ impl<const T: usize, const FMA: bool> pulp::WithSimd for Fwd<'_, T, FMA> {
 
 /// `P` output pixels (row `oy`, columns `ox..ox + P`) of one weight block.
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 fn tile<const P: usize, const FMA: bool>(
     inp: &[f32],
     w_in: usize,

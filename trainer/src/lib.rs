@@ -7,6 +7,7 @@
 //! - [`data`]: dataset folders to cached crops, the split by identity, augmentation, the
 //!   Siamese pair sampler;
 //! - [`train`]: the training loop, checkpoints, resume, log and curves;
+//! - [`protocol`]: the Biwi and ICT-3DHP evaluation protocols and the paper's Tables 1 and 2;
 //! - [`infer`]: the fast CPU inference engine (direct convolutions, AVX-512 at run time);
 //! - [`eval`]: metrics (MAE +- std, geodesic error, shares under 5/10/15 degrees), plots, Table 1;
 //! - [`synth`]: a tiny analytic dataset writer for tests;
@@ -22,6 +23,7 @@ pub mod infer;
 pub mod model;
 pub mod plot;
 pub mod preprocess;
+pub mod protocol;
 pub mod synth;
 pub mod train;
 

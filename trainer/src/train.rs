@@ -30,7 +30,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::backend::BackendKind;
-use crate::data::{self, AugmentConfig, CropStore, PairSampler};
+use crate::data::{self, AugmentConfig, CropStore, PairSampler, Source};
 use crate::model::{HeadPoseNet, HeadPoseNetConfig};
 use crate::plot::{Panel, Series, save_panels};
 use crate::preprocess::INPUT_SIZE;
@@ -157,7 +157,13 @@ pub struct TrainLog {
 /// The run's `run.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunInfo {
-    pub data: Vec<PathBuf>,
+    pub data: Vec<Source>,
+    /// The weights the run started from (fine-tuning), if any.
+    #[serde(default)]
+    pub init: Option<PathBuf>,
+    /// Frames left out as corrupt (with --skip-corrupt).
+    #[serde(default)]
+    pub skipped_frames: usize,
     pub train_frames: usize,
     pub val_frames: usize,
     pub val_identities: Vec<u32>,
@@ -171,9 +177,18 @@ pub struct RunInfo {
 }
 
 /// Options of a run that are not part of its configuration.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct TrainOptions {
-    pub data: Vec<PathBuf>,
+    pub data: Vec<Source>,
+    /// Start from these weights (a run folder or a .bpk beside its model.json) instead of a
+    /// random initialisation: fine-tuning.
+    pub init: Option<PathBuf>,
+    /// Hold out exactly these identities for validation (e.g. Biwi's validation subjects)
+    /// instead of a random `val_fraction` of them.
+    pub val_identities: Option<Vec<u32>>,
+    /// Leave out frames whose files are missing or corrupt (counted in run.json) instead of
+    /// failing.
+    pub skip_corrupt: bool,
     pub out: PathBuf,
     pub backend: BackendKind,
     pub progress: bool,
@@ -332,11 +347,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
     let out = &opts.out;
     std::fs::create_dir_all(out)
         .with_context(|| format!("creating run folder {}", out.display()))?;
-    let data_abs: Vec<PathBuf> = opts
-        .data
-        .iter()
-        .map(|d| std::fs::canonicalize(d).unwrap_or_else(|_| d.clone()))
-        .collect();
+    let data_abs: Vec<Source> = opts.data.iter().map(Source::canonical).collect();
 
     // Resume or start.
     let cfg_path = out.join(TRAIN_CONFIG);
@@ -377,17 +388,30 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
         .with_context(|| format!("writing {}", out.join(MODEL_CONFIG).display()))?;
 
     // Data.
-    let store = data::load(
+    let (store, skipped) = data::load_sources(
         &opts.data,
         Some(&out.join("data")),
         cfg.max_frames,
         opts.progress,
+        opts.skip_corrupt,
     )?;
-    let mut split_rng = ChaCha8Rng::seed_from_u64(cfg.seed);
-    let (train_idx, val_idx, val_ids) =
-        data::split_by_identity(&store.meta, cfg.val_fraction, &mut split_rng)?;
+    if opts.progress && !skipped.is_empty() {
+        eprintln!("left out {} corrupt or missing frames:", skipped.len());
+        for s in skipped.iter().take(10) {
+            eprintln!("  {}: {}", s.path.display(), s.reason);
+        }
+    }
+    let (train_idx, val_idx, val_ids) = match &opts.val_identities {
+        Some(ids) => data::split_by_identities(&store.meta, ids)?,
+        None => {
+            let mut split_rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+            data::split_by_identity(&store.meta, cfg.val_fraction, &mut split_rng)?
+        }
+    };
     let info = RunInfo {
         data: data_abs,
+        init: opts.init.clone(),
+        skipped_frames: skipped.len(),
         train_frames: train_idx.len(),
         val_frames: val_idx.len(),
         val_identities: val_ids,
@@ -409,6 +433,9 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
     let ad = device.clone().autodiff();
     device.seed(cfg.seed);
     let mut net = cfg.model.init(&ad);
+    if let Some(init) = &opts.init {
+        net = load_init(net, &cfg.model, init)?;
+    }
     let sgd = SgdConfig::new()
         .with_momentum(Some(
             MomentumConfig::new()
@@ -592,6 +619,32 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
         plot_curves(&out.join(CURVES), &log)?;
     }
     Ok(TrainOutcome { log, info })
+}
+
+/// Start weights for fine-tuning: `init` is a run folder (its best.bpk) or a .bpk file; the
+/// model.json beside it must describe the same network.
+fn load_init(net: HeadPoseNet, model: &HeadPoseNetConfig, init: &Path) -> Result<HeadPoseNet> {
+    let (dir, file) = if init.is_dir() {
+        (init.to_path_buf(), init.join(BEST))
+    } else {
+        (
+            init.parent().map(Path::to_path_buf).unwrap_or_default(),
+            init.to_path_buf(),
+        )
+    };
+    let cfg_path = dir.join(MODEL_CONFIG);
+    let theirs = HeadPoseNetConfig::load(&cfg_path)
+        .map_err(|e| anyhow::anyhow!("{e}"))
+        .with_context(|| format!("reading {} (the model to start from)", cfg_path.display()))?;
+    if theirs.sizes() != model.sizes() || theirs.angle_scale_deg != model.angle_scale_deg {
+        bail!(
+            "{} describes another network than this run's: fine-tune with the same model settings",
+            cfg_path.display()
+        );
+    }
+    net.try_load_file(&file)
+        .map_err(|e| anyhow::anyhow!("{e}"))
+        .with_context(|| format!("loading start weights {}", file.display()))
 }
 
 /// Training loss and validation MAE per epoch.

@@ -30,11 +30,12 @@ fn short_training_learns_and_resumes() {
         .with_augment(AugmentConfig::none())
         .with_val_fraction(0.25);
     let opts = TrainOptions {
-        data: vec![data.clone()],
+        data: vec![data.clone().into()],
         out: run.clone(),
         backend: BackendKind::Flex,
         progress: false,
         stop_after: Some(6),
+        ..TrainOptions::default()
     };
     // Interrupted after 6 epochs ...
     assert_eq!(train(&cfg, &opts).unwrap().log.epochs.len(), 6);

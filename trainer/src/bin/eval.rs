@@ -6,7 +6,9 @@ use std::process::ExitCode;
 use anyhow::{Context, Result};
 use clap::Parser;
 use headpose_train::BackendKind;
+use headpose_train::data::Source;
 use headpose_train::eval::{evaluate, load_trained, plot_errors, table};
+use headpose_train::protocol::{self, EvalDataset};
 
 /// Evaluate a trained run: MAE ± std per angle (pitch, roll, yaw), geodesic error, share of
 /// frames under 5/10/15 degrees, per-frame error plot, error-versus-angle histograms, a JSON
@@ -17,9 +19,21 @@ struct Args {
     /// Run folder written by `train` (uses its best.bpk), or a .bpk file beside a model.json.
     #[arg(long, value_name = "RUN")]
     model: PathBuf,
-    /// Dataset folder to evaluate on (repeat for several; every frame is used).
-    #[arg(long = "data", value_name = "DIR", required = true)]
+    /// Dataset folder written by `gen` to evaluate on (repeat for several; every frame is used).
+    #[arg(long = "data", value_name = "DIR", required_unless_present = "dataset")]
     data: Vec<PathBuf>,
+    /// A real dataset, with the paper's protocol: `biwi` (test sequences 11 and 12, Table 1) or
+    /// `ict3dhp` (all ten sequences, absolute and first-frame-relative metrics, Table 2). The
+    /// crop is centred at the ground-truth head centre, as in the paper.
+    #[arg(long, value_enum, requires = "root", conflicts_with = "data")]
+    dataset: Option<EvalDataset>,
+    /// Root of the --dataset (Biwi: hpdb/ or NN/ sequences or one folder of frames such as the
+    /// fixtures; ICT-3DHP: the folder of 02, 04, ..., 20). `gen --layout` folders work too.
+    #[arg(long, value_name = "DIR")]
+    root: Option<PathBuf>,
+    /// Leave out real frames whose files are missing or corrupt (counted) instead of failing.
+    #[arg(long)]
+    skip_corrupt: bool,
     /// Folder for report.json and the plots (default: RUN/eval-<name of the first --data>).
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
@@ -42,7 +56,16 @@ fn run(a: Args) -> Result<()> {
     } else {
         a.model.clone()
     };
-    let name = a.data[0]
+    let protocol = match (a.dataset, &a.root) {
+        (Some(d), Some(root)) => Some(protocol::open(d, root)?),
+        _ => None,
+    };
+    let sources: Vec<Source> = match &protocol {
+        Some(p) => p.sources.clone(),
+        None => a.data.iter().cloned().map(Source::from).collect(),
+    };
+    let name = sources[0]
+        .root()
         .file_name()
         .map(|n| n.to_string_lossy().to_string())
         .unwrap_or_else(|| "data".into());
@@ -50,8 +73,19 @@ fn run(a: Args) -> Result<()> {
         .out
         .unwrap_or_else(|| run_dir.join(format!("eval-{name}")));
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-    let store =
-        headpose_train::data::load(&a.data, Some(&run_dir.join("data")), a.max_frames, !a.quiet)?;
+    let (store, skipped) = headpose_train::data::load_sources(
+        &sources,
+        Some(&run_dir.join("data")),
+        a.max_frames,
+        !a.quiet,
+        a.skip_corrupt,
+    )?;
+    if !skipped.is_empty() {
+        eprintln!("left out {} corrupt or missing frames:", skipped.len());
+        for s in skipped.iter().take(10) {
+            eprintln!("  {}: {}", s.path.display(), s.reason);
+        }
+    }
     let (mut report, pred) = evaluate(&trained, &store, !a.quiet)?;
     report.model = a.model.clone();
     let truth: Vec<[f64; 3]> = store
@@ -72,18 +106,60 @@ fn run(a: Args) -> Result<()> {
     }
     std::fs::write(out.join("predictions.csv"), per_frame)?;
     let m = &report.metrics;
-    println!(
-        "{} frames, {:.0} frames/s\n\nMAE ± std, degrees (Table 1 layout):\n{}",
-        m.frames,
-        report.frames_per_sec,
-        table(&[
-            ("this model".to_string(), m),
-            (
+    let relative = match &protocol {
+        Some(p) if p.dataset == EvalDataset::Ict3dhp => {
+            Some(protocol::first_frame_relative(&store.meta, &pred))
+        }
+        _ => None,
+    };
+    match &protocol {
+        None => println!(
+            "{} frames, {:.0} frames/s\n\nMAE ± std, degrees (Table 1 layout):\n{}",
+            m.frames,
+            report.frames_per_sec,
+            table(&[
+                ("this model".to_string(), m),
+                (
+                    "mean pose (constant baseline)".to_string(),
+                    &report.mean_pose_baseline
+                )
+            ])
+        ),
+        Some(p) => {
+            let (published, title) = match p.dataset {
+                EvalDataset::Biwi => (protocol::TABLE1, "Table 1, Biwi"),
+                EvalDataset::Ict3dhp => (protocol::TABLE2, "Table 2, ICT-3DHP"),
+            };
+            let mut ours = vec![("this model".to_string(), m)];
+            if let Some(r) = &relative {
+                ours.push(("this model, first-frame-relative".to_string(), r));
+            }
+            ours.push((
                 "mean pose (constant baseline)".to_string(),
-                &report.mean_pose_baseline
-            )
-        ])
-    );
+                &report.mean_pose_baseline,
+            ));
+            let caption = format!(
+                "ours: {}{}",
+                p.description,
+                if p.paper_protocol {
+                    ""
+                } else {
+                    "; published rows are on the paper's test set, so not comparable"
+                }
+            );
+            println!(
+                "{} frames, {:.0} frames/s\n\n{title} layout, MAE ± std, degrees:\n{}",
+                m.frames,
+                report.frames_per_sec,
+                protocol::paper_table(published, &ours, &caption)
+            );
+        }
+    }
+    if let Some(r) = &relative {
+        let path = out.join("report-relative.json");
+        std::fs::write(&path, serde_json::to_string_pretty(r)?)
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
     println!(
         "geodesic error {:.2} ± {:.2} degrees (median {:.2}); under 5/10/15 degrees: {:.1} / {:.1} / {:.1} %",
         m.geodesic.mean,

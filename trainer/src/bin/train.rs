@@ -3,10 +3,11 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use anyhow::{Result, bail};
+use anyhow::{Context, Result, bail};
 use clap::Parser;
-use headpose_train::data::AugmentConfig;
-use headpose_train::train::{LossReduction, LrSchedule, TrainOptions, train};
+use headpose_realdata::biwi::{self, BiwiDataset, validation_split};
+use headpose_train::data::{AugmentConfig, Source};
+use headpose_train::train::{LossReduction, LrSchedule, TrainOptions, TrainOutcome, train};
 use headpose_train::{BackendKind, HeadPoseNetConfig, TrainConfig};
 
 /// Train the Siamese head-pose CNN of Venturelli et al. (VISAPP 2017) on depth frames.
@@ -20,14 +21,33 @@ struct Args {
     /// Train on generated (synthetic) dataset folders given with --data.
     #[arg(long)]
     synthetic: bool,
-    /// Fine-tune on a real dataset (only `biwi` is planned; not built yet).
-    #[arg(long, value_name = "DATASET")]
+    /// Then fine-tune on a real dataset: `biwi` (the Biwi sequences other than the test
+    /// sequences 11 and 12, validated on held-out subjects). The pre-trained run goes to
+    /// RUN/pretrain, the fine-tuned one to RUN.
+    #[arg(long, value_name = "DATASET", value_parser = ["biwi"])]
     finetune: Option<String>,
-    /// Biwi Kinect Head Pose root folder, for --finetune biwi.
-    #[arg(long, value_name = "DIR")]
+    /// Biwi Kinect Head Pose root (hpdb/, or a folder of NN/ sequences), for --finetune biwi.
+    /// A `gen --layout biwi` folder works too.
+    #[arg(long, value_name = "DIR", env = "BIWI_ROOT")]
     biwi_root: Option<PathBuf>,
-    /// Dataset folder written by `gen` (repeat for several).
-    #[arg(long = "data", value_name = "DIR", required = true)]
+    /// Fine-tune from this run (or .bpk beside its model.json) instead of pre-training here.
+    #[arg(long, value_name = "RUN")]
+    init: Option<PathBuf>,
+    /// Epochs of fine-tuning.
+    #[arg(long, default_value_t = 10)]
+    finetune_epochs: usize,
+    /// Learning rate at the start of fine-tuning (decayed like the pre-training's to
+    /// --finetune-lr-end).
+    #[arg(long, default_value_t = 0.01)]
+    finetune_lr_start: f64,
+    #[arg(long, default_value_t = 0.0001)]
+    finetune_lr_end: f64,
+    /// Leave out real frames whose files are missing or corrupt (counted in run.json)
+    /// instead of stopping at the first.
+    #[arg(long)]
+    skip_corrupt: bool,
+    /// Dataset folder written by `gen` (repeat for several); needed with --synthetic.
+    #[arg(long = "data", value_name = "DIR")]
     data: Vec<PathBuf>,
     /// Run folder (created; an existing run with the same configuration is resumed).
     #[arg(long, value_name = "RUN")]
@@ -78,19 +98,13 @@ struct Args {
     quiet: bool,
 }
 
+/// Where to get Biwi, for the message when it is missing.
+const GET_BIWI: &str = "the Biwi Kinect Head Pose database is not redistributable: download \
+    kinect_head_pose_db.tgz from https://data.vision.ee.ethz.ch/cvl/gfanelli/head_pose/head_forest.html \
+    (non-commercial research licence), unpack it and pass --biwi-root PATH/hpdb (or set BIWI_ROOT); \
+    `gen --layout biwi` writes a synthetic folder in the same layout for trying the pipeline";
+
 fn run(a: Args) -> Result<()> {
-    if let Some(ds) = &a.finetune {
-        if ds != "biwi" {
-            bail!("--finetune {ds}: only `biwi` is planned");
-        }
-        if a.biwi_root.is_none() {
-            bail!("--finetune biwi needs --biwi-root DIR (the Biwi Kinect Head Pose folder)");
-        }
-        bail!("Biwi fine-tuning is not built yet (a later issue); train with --synthetic for now");
-    }
-    if !a.synthetic {
-        bail!("say what to train on: --synthetic (generated folders given with --data)");
-    }
     if let Some(t) = a.threads {
         rayon::ThreadPoolBuilder::new()
             .num_threads(t.max(1))
@@ -117,23 +131,121 @@ fn run(a: Args) -> Result<()> {
         .with_seed(a.seed)
         .with_grad_clip_norm((a.grad_clip > 0.0).then_some(a.grad_clip))
         .with_max_frames(a.max_frames);
-    let opts = TrainOptions {
-        data: a.data,
+    let base = TrainOptions {
         out: a.out.clone(),
         backend: a.backend,
         progress: !a.quiet,
         stop_after: a.stop_after,
+        skip_corrupt: a.skip_corrupt,
+        ..TrainOptions::default()
     };
-    let outcome = train(&cfg, &opts)?;
+    let synthetic = || -> Result<TrainOptions> {
+        if !a.synthetic {
+            bail!(
+                "say what to train on: --synthetic --data DIR (generated folders){}",
+                if a.finetune.is_some() {
+                    ", or --init RUN to fine-tune an existing run"
+                } else {
+                    ""
+                }
+            );
+        }
+        if a.data.is_empty() {
+            bail!("--synthetic needs --data DIR (a folder written by `gen`; repeat for several)");
+        }
+        Ok(TrainOptions {
+            data: a.data.iter().cloned().map(Source::from).collect(),
+            ..base.clone()
+        })
+    };
+    let Some(_biwi) = &a.finetune else {
+        let outcome = train(&cfg, &synthetic()?)?;
+        report(&outcome, &a.out);
+        return Ok(());
+    };
+
+    // Fine-tuning on Biwi: the paper's protocol (train on all but 11 and 12), validated on
+    // whole held-out subjects.
+    let root = a
+        .biwi_root
+        .clone()
+        .with_context(|| format!("--finetune biwi needs --biwi-root DIR: {GET_BIWI}"))?;
+    if !root.exists() {
+        bail!("--biwi-root {} does not exist: {GET_BIWI}", root.display());
+    }
+    let biwi = BiwiDataset::open(&root)
+        .with_context(|| format!("opening the Biwi dataset at {}", root.display()))?;
+    let split = biwi.protocol_split();
+    if split.train.len() < 2 {
+        bail!(
+            "{} has {} training sequences (all but 11 and 12; found {:?}): fine-tuning needs at \
+             least two subjects, one of them held out for validation",
+            root.display(),
+            split.train.len(),
+            biwi.sequence_ids()
+        );
+    }
+    let val = validation_split(&split.train, a.val_fraction);
+    let start = match &a.init {
+        Some(init) => init.clone(),
+        None => {
+            let pre = TrainOptions {
+                out: a.out.join("pretrain"),
+                ..synthetic()?
+            };
+            if !a.quiet {
+                eprintln!("pre-training on synthetic data into {}", pre.out.display());
+            }
+            let outcome = train(&cfg, &pre)?;
+            report(&outcome, &pre.out);
+            if a.stop_after.is_some() && outcome.log.epochs.len() < cfg.epochs {
+                return Ok(());
+            }
+            pre.out
+        }
+    };
+    let ft_cfg = cfg
+        .clone()
+        .with_epochs(a.finetune_epochs)
+        .with_lr_start(a.finetune_lr_start)
+        .with_lr_end(a.finetune_lr_end)
+        .with_max_frames(None);
+    let mut sequences = [val.train.clone(), val.test.clone()].concat();
+    sequences.sort_unstable();
+    let val_ids: Vec<u32> = val
+        .test
+        .iter()
+        .map(|&s| biwi::dataset::identity(Some(s)))
+        .collect();
+    if !a.quiet {
+        eprintln!(
+            "fine-tuning on Biwi sequences {:?}, validating on {:?} (test sequences {:?} untouched)",
+            val.train, val.test, split.test
+        );
+    }
+    let ft = TrainOptions {
+        data: vec![Source::Biwi {
+            biwi: root,
+            sequences: Some(sequences),
+        }],
+        init: Some(start),
+        val_identities: Some(val_ids),
+        ..base
+    };
+    let outcome = train(&ft_cfg, &ft)?;
+    report(&outcome, &a.out);
+    Ok(())
+}
+
+fn report(outcome: &TrainOutcome, out: &std::path::Path) {
     if let (Some(e), Some(m)) = (outcome.log.best_epoch, outcome.log.best_val_mae_mean_deg) {
         println!(
             "best epoch {e}: validation MAE {m:.2} degrees (mean of pitch, yaw, roll) on {} frames \
              of held-out identities; weights in {}",
             outcome.info.val_frames,
-            a.out.join("best.bpk").display()
+            out.join("best.bpk").display()
         );
     }
-    Ok(())
 }
 
 fn main() -> ExitCode {
