@@ -315,6 +315,29 @@ fn pretrain_finetune_eval_on_generated_real_layouts() {
                 ],
             );
             assert!(table.contains("not the paper's protocol"), "{table}");
+            // predict on a depth.bin alone: camera from depth.cal, centre and truth from the
+            // pose file beside it.
+            let bin = std::fs::read_dir(&fx)
+                .unwrap()
+                .flatten()
+                .map(|e| e.path())
+                .find(|p| p.to_string_lossy().ends_with("_depth.bin"))
+                .unwrap();
+            let out = ok(
+                "predict",
+                &[
+                    "--model",
+                    s(&run),
+                    "--depth",
+                    s(&bin),
+                    "--overlay",
+                    s(&tmp.path().join("fx.png")),
+                    "--json",
+                ],
+            );
+            let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+            assert!(v["truth"]["yaw"].is_f64(), "{v}");
+            assert!(v["geodesic_error_deg"].as_f64().unwrap() >= 0.0, "{v}");
         }
     }
 }

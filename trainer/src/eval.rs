@@ -291,81 +291,14 @@ pub fn predict_frames_fast(
     out
 }
 
-/// Published Biwi rows (Table 1 of the paper, datasets.md section 3): method, input, pitch,
-/// roll, yaw.
-pub const TABLE1: &[(&str, &str, &str, &str, &str)] = &[
-    (
-        "Saeed & Al-Hamadi 2015",
-        "RGB+D",
-        "5.0 ± 5.8",
-        "4.3 ± 4.6",
-        "3.9 ± 4.2",
-    ),
-    (
-        "Fanelli et al. 2011",
-        "depth",
-        "8.5 ± 9.9",
-        "7.9 ± 8.3",
-        "8.9 ± 13.0",
-    ),
-    (
-        "Yang et al. 2012",
-        "RGB+D",
-        "9.1 ± 7.4",
-        "7.4 ± 4.9",
-        "8.9 ± 8.2",
-    ),
-    ("Baltrušaitis et al. 2012", "RGB+D", "5.1", "11.2", "6.29"),
-    (
-        "Papazov et al. 2015",
-        "depth",
-        "3.0 ± 9.6",
-        "2.5 ± 7.4",
-        "3.8 ± 16.0",
-    ),
-    (
-        "Venturelli 2017, single",
-        "depth",
-        "2.8 ± 3.2",
-        "2.3 ± 2.9",
-        "3.6 ± 4.1",
-    ),
-    (
-        "Venturelli 2017, Siamese",
-        "depth",
-        "2.3 ± 2.7",
-        "2.1 ± 2.2",
-        "2.8 ± 3.3",
-    ),
-];
-
-/// Table 1's layout with the published rows and ours.
+/// Table 1's layout with the published rows and ours (generated frames: not the paper's test set).
 pub fn table(ours: &[(String, &Metrics)]) -> String {
-    let mut s = String::new();
-    s.push_str(&format!(
-        "{:<34} {:<6} {:>14} {:>14} {:>14}\n",
-        "method", "input", "pitch", "roll", "yaw"
-    ));
-    s.push_str(&format!("{}\n", "-".repeat(86)));
-    for (m, i, p, r, y) in TABLE1 {
-        s.push_str(&format!("{m:<34} {i:<6} {p:>14} {r:>14} {y:>14}\n"));
-    }
-    let f = |v: &MeanStd| format!("{:.2} ± {:.2}", v.mean, v.std);
-    for (name, m) in ours {
-        s.push_str(&format!(
-            "{:<34} {:<6} {:>14} {:>14} {:>14}\n",
-            name,
-            "depth",
-            f(&m.pitch),
-            f(&m.roll),
-            f(&m.yaw)
-        ));
-    }
-    s.push_str(
+    crate::protocol::paper_table(
+        crate::protocol::TABLE1,
+        ours,
         "(published rows: trained on Biwi, tested on Biwi sequences 11 and 12; ours: the frames \
-         given to --data, so not comparable unless that is the Biwi protocol)\n",
-    );
-    s
+         given to --data, so not comparable unless that is the Biwi protocol)",
+    )
 }
 
 /// Per-frame error plot and error-versus-angle histograms (10-degree bins of the true angle,

@@ -23,8 +23,10 @@ struct Args {
     /// Optional with --bench (random weights then).
     #[arg(long, value_name = "RUN", required_unless_present = "bench")]
     model: Option<PathBuf>,
-    /// 16-bit grayscale depth PNG in millimetres (0 = no data). Optional with --bench (a
-    /// synthetic sphere at 1 m then).
+    /// 16-bit grayscale depth PNG in millimetres (0 = no data), or a Biwi
+    /// frame_XXXXX_depth.bin (its depth.cal gives the camera; its pose.txt or pose.bin the
+    /// ground truth, compared with the prediction, and the head centre unless one is given).
+    /// Optional with --bench (a synthetic sphere at 1 m then).
     #[arg(long, value_name = "FILE.png", required_unless_present = "bench")]
     depth: Option<PathBuf>,
     /// Head centre in the camera frame, millimetres: X,Y,Z.
@@ -223,19 +225,34 @@ fn run(a: Args) -> Result<()> {
         .camera
         .parse()
         .map_err(|e| anyhow::anyhow!("--camera: {e}"))?;
-    let k = camera.intrinsics();
     let (Some(model), Some(depth_path)) = (&a.model, &a.depth) else {
         bail!("give --model RUN and --depth FILE.png");
     };
     let engine = a.engine.unwrap_or(default_engine(a.backend));
     let trained = load_trained_with(model, a.backend, engine)?;
-    let depth = read_depth(depth_path, &camera)?;
+    // A Biwi frame (frame_XXXXX_depth.bin): camera from the depth.cal beside it, ground truth
+    // from its pose.txt / pose.bin, which also gives the head centre when none is passed.
+    let is_bin = depth_path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("bin"));
+    let (depth, k, truth) = if is_bin {
+        let f = headpose_realdata::biwi::open_frame(depth_path, Some(camera.intrinsics()))
+            .with_context(|| format!("reading Biwi frame {}", depth_path.display()))?;
+        (f.load_depth()?, f.intrinsics, Some(f.pose))
+    } else {
+        (read_depth(depth_path, &camera)?, camera.intrinsics(), None)
+    };
     let offset = trained
         .info
         .as_ref()
         .map(|i| i.center_offset_mm)
         .unwrap_or(0.0) as f64;
-    let center = head_center(&a, &depth, &k, offset)?;
+    let center = match (&truth, &a.center, &a.center_px) {
+        (Some(t), None, None) => t.center,
+        _ => head_center(&a, &depth, &k, offset)?,
+    };
+    let truth_euler = truth.as_ref().map(|t| t.euler());
+
     let uv = k
         .project(center)
         .context("the head centre is behind the camera")?;
@@ -249,6 +266,9 @@ fn run(a: Args) -> Result<()> {
     let ms = t0.elapsed().as_secs_f64() * 1e3;
     let s = trained.config.angle_scale_deg;
     let e = EulerDeg::new(y[0] as f64 * s, y[1] as f64 * s, y[2] as f64 * s);
+    let geodesic = truth
+        .as_ref()
+        .map(|t| headpose_core::pose::geodesic_deg(&t.rotation, &Convention::PROJECT.to_matrix(e)));
 
     let overlay = a.overlay.clone().unwrap_or_else(|| {
         let stem = depth_path
@@ -275,6 +295,10 @@ fn run(a: Args) -> Result<()> {
                 "convention": Convention::PROJECT.describe(),
                 "center_mm": center.to_array(), "center_px": [uv.x, uv.y],
                 "overlay": overlay, "inference_ms": ms, "engine": engine.name(),
+                "truth": truth_euler.map(|t| serde_json::json!({
+                    "pitch": t.pitch, "yaw": t.yaw, "roll": t.roll,
+                })),
+                "geodesic_error_deg": geodesic,
             })
         );
     } else {
@@ -294,6 +318,18 @@ fn run(a: Args) -> Result<()> {
             uv.y,
             overlay.display()
         );
+        if let (Some(t), Some(g)) = (truth_euler, geodesic) {
+            println!(
+                "ground truth pitch {:.2}  yaw {:.2}  roll {:.2}; errors {:.2} / {:.2} / {:.2}, \
+                 geodesic {g:.2} degrees",
+                t.pitch,
+                t.yaw,
+                t.roll,
+                (e.pitch - t.pitch).abs(),
+                (e.yaw - t.yaw).abs(),
+                (e.roll - t.roll).abs()
+            );
+        }
     }
     Ok(())
 }
