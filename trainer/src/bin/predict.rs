@@ -145,13 +145,7 @@ fn bench(a: &Args, reps: usize) -> Result<()> {
         }
         None => sphere_frame(&k),
     };
-    let uv = k
-        .project(center)
-        .context("the head centre is behind the camera")?;
-    let spec = CropSpec {
-        center_px: [uv.x, uv.y],
-        z_mm: center.z,
-    };
+    let (uv, spec) = crop_at(&k, center)?;
     let r = infer::bench(&net, &cfg, &device, (&depth, &k, &spec), reps.max(1))?;
     if a.json {
         println!("{}", serde_json::to_string(&r)?);
@@ -217,6 +211,20 @@ fn head_center(
     })
 }
 
+/// The crop around a head centre: its pixel and the crop specification.
+fn crop_at(k: &headpose_core::Intrinsics, center: DVec3) -> Result<(glam::DVec2, CropSpec)> {
+    let uv = k
+        .project(center)
+        .context("the head centre is behind the camera")?;
+    Ok((
+        uv,
+        CropSpec {
+            center_px: [uv.x, uv.y],
+            z_mm: center.z,
+        },
+    ))
+}
+
 fn run(a: Args) -> Result<()> {
     if let Some(reps) = a.bench {
         return bench(&a, reps);
@@ -253,13 +261,7 @@ fn run(a: Args) -> Result<()> {
     };
     let truth_euler = truth.as_ref().map(|t| t.euler());
 
-    let uv = k
-        .project(center)
-        .context("the head centre is behind the camera")?;
-    let spec = CropSpec {
-        center_px: [uv.x, uv.y],
-        z_mm: center.z,
-    };
+    let (uv, spec) = crop_at(&k, center)?;
     let input = preprocess::network_input(&depth, &k, &spec)?;
     let t0 = std::time::Instant::now();
     let y = trained.predict(input, 1)?[0];
