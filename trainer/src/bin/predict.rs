@@ -145,7 +145,7 @@ fn bench(a: &Args, reps: usize) -> Result<()> {
         }
         None => sphere_frame(&k),
     };
-    let (uv, spec) = crop_at(&k, center)?;
+    let (_, spec) = crop_at(&k, center)?;
     let r = infer::bench(&net, &cfg, &device, (&depth, &k, &spec), reps.max(1))?;
     if a.json {
         println!("{}", serde_json::to_string(&r)?);
