@@ -117,11 +117,14 @@ pub struct HeadPoseNet {
     pub exp_tanh: bool,
 }
 
-/// tanh, either burn's or as `1 - 2 / (exp(2x) + 1)` (exact at both ends: exp overflows to
-/// infinity for large x, giving 1, and underflows to 0 for very negative x, giving -1).
+/// tanh, either burn's or as `1 - 2 / (exp(2x) + 1)`. The input is clamped to +-20 first: in
+/// f32 tanh is exactly +-1 beyond +-9.1, so the forward values are unchanged, but without the
+/// clamp exp(2x) overflows for x > 44 and the backward pass computes 0 * inf = NaN (a Siamese
+/// run at lr 0.1 died of it).
 fn act<const D: usize>(x: Tensor<D>, exp_tanh: bool) -> Tensor<D> {
     if exp_tanh {
-        x.mul_scalar(2.0)
+        x.clamp(-20.0, 20.0)
+            .mul_scalar(2.0)
             .exp()
             .add_scalar(1.0)
             .recip()
@@ -173,6 +176,31 @@ impl HeadPoseNet {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn exp_tanh_is_tanh_with_finite_gradients_when_saturated() {
+        let ad = Device::flex().autodiff();
+        let xs = [100.0f32, -100.0, 50.0, 0.5, -3.0, 0.0];
+        let x = Tensor::<1>::from_data(burn::tensor::TensorData::new(xs.to_vec(), [6]), &ad)
+            .require_grad();
+        let y = act(x.clone(), true);
+        let grads = y.clone().sum().backward();
+        let yv = y.into_data().try_to_vec::<f32>().unwrap();
+        for (v, x) in yv.iter().zip(xs) {
+            assert!((v - x.tanh()).abs() < 1e-6, "tanh({x}) = {v}");
+        }
+        let g = x
+            .grad(&grads)
+            .expect("x has a gradient")
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
+        for (g, x) in g.iter().zip(xs) {
+            assert!(g.is_finite(), "d tanh / dx at {x} is {g}");
+            let want = 1.0 - x.tanh() * x.tanh();
+            assert!((g - want).abs() < 1e-5, "d tanh / dx at {x}: {g} vs {want}");
+        }
+    }
 
     #[test]
     fn shapes_run_as_in_the_paper() {
