@@ -30,7 +30,7 @@ use serde::{Deserialize, Serialize};
 use crate::config::GenConfig;
 use crate::frame::{Renderer, render_frame};
 use crate::head::HeadSource;
-use crate::writer::{Progress, Summary, WriteError, folder_bytes};
+use crate::writer::{Progress, Summary, WriteError, folder_bytes, io};
 
 /// Frames rendered in parallel before they are written in order (a 640x480 frame is 600 KiB).
 const CHUNK: usize = 128;
@@ -105,13 +105,6 @@ pub struct ExportConfig {
     pub layout: Layout,
     #[serde(flatten)]
     pub generator: GenConfig,
-}
-
-fn io(path: &Path) -> impl FnOnce(std::io::Error) -> WriteError + '_ {
-    move |source| WriteError::Io {
-        path: path.to_path_buf(),
-        source,
-    }
 }
 
 fn real(path: &Path) -> impl FnOnce(headpose_realdata::Error) -> WriteError + '_ {

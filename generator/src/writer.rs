@@ -59,7 +59,7 @@ pub enum FrameRenderer {
     Wgpu(Box<crate::gpu::GpuFrames>),
 }
 
-fn io(path: &Path) -> impl FnOnce(std::io::Error) -> WriteError + '_ {
+pub(crate) fn io(path: &Path) -> impl FnOnce(std::io::Error) -> WriteError + '_ {
     move |source| WriteError::Io {
         path: path.to_path_buf(),
         source,
