@@ -527,6 +527,27 @@ struct Region {
 }
 
 impl Region {
+    /// The pixel bounds `(x0, y0, x1, y1)` grown by `margin` on every side and `extra_left`
+    /// more on the left (where a projector shadow falls), clipped to an `iw` x `ih` image.
+    fn around(
+        (bx0, by0, bx1, by1): (u32, u32, u32, u32),
+        margin: usize,
+        extra_left: usize,
+        iw: usize,
+        ih: usize,
+    ) -> Region {
+        let x0 = (bx0 as usize).saturating_sub(margin + extra_left);
+        let y0 = (by0 as usize).saturating_sub(margin);
+        let x1 = (bx1 as usize + margin).min(iw - 1);
+        let y1 = (by1 as usize + margin).min(ih - 1);
+        Region {
+            x0,
+            y0,
+            w: x1 - x0 + 1,
+            h: y1 - y0 + 1,
+        }
+    }
+
     fn len(&self) -> usize {
         self.w * self.h
     }
@@ -591,17 +612,13 @@ fn kinect_v1(view: &SceneView, p: &KinectV1, d: &KinectV1Drawn, seed: u64) -> De
     let shadow_px = (fb * (1.0 / z_near as f64 - 1.0 / d.wall_mm))
         .ceil()
         .max(0.0) as usize;
-    let margin = p.window_px as usize + 2;
-    let x0 = (bx0 as usize).saturating_sub(margin + shadow_px);
-    let y0 = (by0 as usize).saturating_sub(margin);
-    let x1 = (bx1 as usize + margin).min(iw - 1);
-    let y1 = (by1 as usize + margin).min(ih - 1);
-    let r = Region {
-        x0,
-        y0,
-        w: x1 - x0 + 1,
-        h: y1 - y0 + 1,
-    };
+    let r = Region::around(
+        (bx0, by0, bx1, by1),
+        p.window_px as usize + 2,
+        shadow_px,
+        iw,
+        ih,
+    );
     let n = r.len();
     let (fx, fy, cx, cy) = (
         view.k.fx as f32,
@@ -822,17 +839,13 @@ fn kinect_v2(view: &SceneView, p: &KinectV2, d: &KinectV2Drawn, seed: u64) -> De
     let Some((bx0, by0, bx1, by1)) = t.bounds() else {
         return out;
     };
-    let margin = p.multipath_window_px as usize / 2 + 2;
-    let x0 = (bx0 as usize).saturating_sub(margin);
-    let y0 = (by0 as usize).saturating_sub(margin);
-    let x1 = (bx1 as usize + margin).min(iw - 1);
-    let y1 = (by1 as usize + margin).min(ih - 1);
-    let r = Region {
-        x0,
-        y0,
-        w: x1 - x0 + 1,
-        h: y1 - y0 + 1,
-    };
+    let r = Region::around(
+        (bx0, by0, bx1, by1),
+        p.multipath_window_px as usize / 2 + 2,
+        0,
+        iw,
+        ih,
+    );
     let n = r.len();
     let (fx, fy, cx, cy) = (
         view.k.fx as f32,
