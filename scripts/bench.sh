@@ -145,7 +145,10 @@ INPUTS="$OUT/inputs.bin"
 
 # --- network: ours and torch, alternating --------------------------------------------------------
 parse() { # impl threads round file
-    awk -F'\t' -v i="$1" -v t="$2" -v r="$3" '$1 == "RESULT" { printf "%s\t%s\t%s\t%s\t%s\n", i, t, r, $2, $3 }' \
+    # RESULT_FAST lines are the fast CPU engine's figures (trainer/src/infer.rs): impl "fast".
+    awk -F'\t' -v i="$1" -v t="$2" -v r="$3" '
+        $1 == "RESULT" { printf "%s\t%s\t%s\t%s\t%s\n", i, t, r, $2, $3 }
+        $1 == "RESULT_FAST" && i == "ours" { printf "fast\t%s\t%s\t%s\t%s\n", t, r, $2, $3 }' \
         "$4" >>"$RES"
 }
 for threads in 1 2; do

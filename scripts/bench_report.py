@@ -92,7 +92,10 @@ def main():
             o, r = g("fast", t, key), g("torch", t, key)
             ratio = f"{(r / o if unit else o / r):.2f}x" if o and r else "—"
             cells += [fmt(o, unit), fmt(r, unit) if torch_ok else "not installed", ratio]
-        p(f"| fast path `{key}` | " + " | ".join(cells) + " |")
+        label = {"infer_b1_ms": "inference, batch 1 (latency)",
+                 "infer_b64_fps": "inference, batch 64 (frames/s)",
+                 "e2e_ms": "end to end, batch 1"}.get(key, f"`{key}`")
+        p(f"| fast CPU engine: {label} | " + " | ".join(cells) + " |")
     p("")
 
     p("## Goals\n")
@@ -102,10 +105,11 @@ def main():
         p(f"- generator render + sensor on 2 threads >= 1,000 frames/s: head alone {gh:,.0f}, "
           f"with body and hair {gs or 0:,.0f} — {verdict(gh >= 1000)} (head alone), "
           f"{verdict((gs or 0) >= 1000)} (with body and hair)")
-    b1 = g("ours", 1, "infer_b1_ms")
-    if b1 is not None:
-        p(f"- inference batch 1 on one core <= 1.18 ms (10x the paper's 11.8 ms): {b1:.3f} ms — "
-          f"{verdict(b1 <= 1.18)}")
+    for impl, name in (("fast", "fast CPU engine, the default of eval/predict"), ("ours", "burn flex")):
+        b1 = g(impl, 1, "infer_b1_ms")
+        if b1 is not None:
+            p(f"- inference batch 1 on one core <= 1.18 ms (10x the paper's 11.8 ms), {name}: "
+              f"{b1:.3f} ms — {verdict(b1 <= 1.18)}")
     for key, name in (("train_single_sps", "single"), ("train_siam_pps", "Siamese")):
         for t in (1, 2):
             o, r = g("ours", t, key), g("torch", t, key)

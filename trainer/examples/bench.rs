@@ -13,7 +13,8 @@
 //! - `BENCH_NATIVE_TANH=1`: burn's tanh instead of `1 - 2 / (exp(2x) + 1)`;
 //! - `BENCH_ACT=1`: also time the activation candidates on 1.73 M elements;
 //! - `BENCH_ONLY=a,b`: only these figures, of `infer1`, `infer64`, `e2e`, `train-single`,
-//!   `train-siamese` (to profile one of them).
+//!   `train-siamese`, `fast` (the fast CPU engine's batch 1, batch 64 and end to end; flex only)
+//!   (to profile one of them).
 //!
 //! The training step is `train`'s: two weight-shared passes (Siamese) or one, `L_cnn1 + L_cnn2 +
 //! L_siam` summed over the batch and divided by its size, the loss read back to the host, SGD with
@@ -31,6 +32,7 @@ use burn::optim::momentum::MomentumConfig;
 use burn::optim::{GradientsParams, SgdConfig};
 use burn::tensor::{Device, Distribution, Tensor, TensorData};
 use headpose_core::{Dataset, DepthImage, FrameLabel};
+use headpose_train::infer::{FastNet, Scratch, simd_name};
 use headpose_train::preprocess::{CropSpec, INPUT_SIZE, network_input};
 use headpose_train::{BackendKind, HeadPoseNetConfig, TrainConfig};
 
@@ -253,6 +255,56 @@ fn main() -> Result<()> {
         );
         result("crop_ms", c * 1e3);
         result("e2e_ms", e * 1e3);
+    }
+
+    // The fast CPU engine (`infer::FastNet`, the default of `eval` / `predict` on flex): the same
+    // weights and inputs, reported as `RESULT_FAST` lines (scripts/bench.sh's "fast" rows).
+    if backend == BackendKind::Flex && want("fast") {
+        let fast = FastNet::from_burn(&net, &cfg)?;
+        let fast_result = |key: &str, value: f64| println!("RESULT_FAST\t{key}\t{value:.6}");
+        let mut scratch = Scratch::default();
+        let one = |i: usize| &inputs.x[(i % FRAMES) * PIXELS..][..PIXELS];
+        for i in 0..10 {
+            std::hint::black_box(fast.forward(one(i), &mut scratch));
+        }
+        let mut t = Vec::new();
+        for i in 0..reps * 10 {
+            let t0 = Instant::now();
+            std::hint::black_box(fast.forward(one(i), &mut scratch));
+            t.push(t0.elapsed().as_secs_f64());
+        }
+        let b1 = median(t);
+        let x64 = [&inputs.x[..64 * PIXELS], &inputs.x[64 * PIXELS..]];
+        std::hint::black_box(fast.forward_batch(x64[0]));
+        let mut t = Vec::new();
+        for i in 0..reps {
+            let t0 = Instant::now();
+            std::hint::black_box(fast.forward_batch(x64[i % 2]));
+            t.push(t0.elapsed().as_secs_f64());
+        }
+        let b64 = 64.0 / median(t);
+        println!(
+            "fast engine ({}): batch 1 {:.3} ms a frame, batch 64 {b64:.0} frames/s",
+            simd_name(),
+            b1 * 1e3
+        );
+        fast_result("infer_b1_ms", b1 * 1e3);
+        fast_result("infer_b64_fps", b64);
+        if let Some((depths, labels)) = frames.as_ref() {
+            let mut e2e_t = Vec::new();
+            for i in 0..reps * 10 + 10 {
+                let (d, l) = (&depths[i % FRAMES], &labels[i % FRAMES]);
+                let t0 = Instant::now();
+                let x = network_input(d, &l.intrinsics, &spec(l))?;
+                std::hint::black_box(fast.forward(&x, &mut scratch));
+                if i >= 10 {
+                    e2e_t.push(t0.elapsed().as_secs_f64());
+                }
+            }
+            let e = median(e2e_t);
+            println!("fast engine end to end, batch 1: {:.3} ms a frame", e * 1e3);
+            fast_result("e2e_ms", e * 1e3);
+        }
     }
 
     // Training steps, as `train` takes them (its default optimiser settings).

@@ -54,11 +54,14 @@ impl Trained {
     }
 }
 
-/// The default engine for a backend: burn's forward for every backend for now. The fast CPU
-/// engine ([`Engine::Fast`]) matches burn's outputs (max |diff| < 1e-7 measured) but is not yet
-/// faster than flex (see trainer/README.md), so it is opt-in (`predict --engine fast`).
-pub fn default_engine(_backend: BackendKind) -> Engine {
-    Engine::Burn
+/// The default engine for a backend: on flex (the CPU) the fast CPU engine ([`Engine::Fast`]),
+/// which gives burn's outputs (max |diff| < 1e-7, tested) about 3x faster at batch 1 (see
+/// BENCHMARKS.md); on the GPU backends burn's forward on that device.
+pub fn default_engine(backend: BackendKind) -> Engine {
+    match backend {
+        BackendKind::Flex => Engine::Fast,
+        _ => Engine::Burn,
+    }
 }
 
 /// Load `RUN/best.bpk` with `RUN/model.json` (or a `.bpk` file with `model.json` beside it),

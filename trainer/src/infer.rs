@@ -6,9 +6,8 @@
 //!   kernel row the input window of an output pixel and the weights are both contiguous.
 //! - The kernel computes `P` neighbouring output pixels x 32 channels at a time (a register
 //!   tile: each input value is broadcast against 32 weights, each weight vector is reused for
-//!   `P` pixels), with `f32::mul_add`. It is written as plain loops over fixed-size arrays and
-//!   compiled inside [`pulp`]'s runtime dispatch, so LLVM vectorises it for AVX-512 (x86-64-v4)
-//!   where the CPU has it (else for the build's baseline, without FMA), without `unsafe` here.
+//!   `P` pixels) with pulp's vector types and fused multiply-adds, inside [`pulp`]'s runtime
+//!   dispatch: 8 pixels x 2 vectors on AVX-512, 3 x 4 on AVX2 + FMA, without `unsafe` here.
 //! - The 2x2 max-pool is fused into the convolution (two conv rows, then the max), followed by
 //!   tanh on the pooled values only, as in [`crate::model`]. The fully connected layers are 1x1
 //!   convolutions on the 1x1 feature map.
@@ -21,6 +20,7 @@
 
 use anyhow::{Result, bail};
 use burn::tensor::Tensor;
+use pulp::Simd;
 use rayon::prelude::*;
 
 use crate::model::{HeadPoseNet, HeadPoseNetConfig};
@@ -31,10 +31,10 @@ const L: usize = 32;
 /// Which engine computes the forward pass in `eval` and `predict`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
 pub enum Engine {
-    /// This module's CPU engine (opt-in: correct, not yet faster than flex).
-    Fast,
-    /// burn's forward pass on the chosen `--backend` (the default).
+    /// This module's CPU engine (the default on the flex backend: burn's outputs, ~3x faster).
     #[default]
+    Fast,
+    /// burn's forward pass on the chosen `--backend` (the default on GPU backends).
     Burn,
 }
 
@@ -232,25 +232,11 @@ impl FastNet {
         if scratch.rows.len() < self.max_row {
             scratch.rows.resize(self.max_row, [0.0; L]);
         }
-        // The register tile: 8 pixels x 32 channels = 16 of AVX-512's 32 vector registers.
-        // Elsewhere LLVM vectorises for the baseline (SSE2 on x86-64), without FMA.
-        match pulp::Arch::new() {
-            #[cfg(target_arch = "x86_64")]
-            pulp::Arch::V4(simd) => pulp::Simd::vectorize(
-                simd,
-                Fwd::<8, true> {
-                    net: self,
-                    input,
-                    scratch,
-                },
-            ),
-            #[allow(unreachable_patterns)]
-            arch => arch.dispatch(Fwd::<2, false> {
-                net: self,
-                input,
-                scratch,
-            }),
-        }
+        pulp::Arch::new().dispatch(Fwd {
+            net: self,
+            input,
+            scratch,
+        })
     }
 
     /// A batch of frames (`n * input_len()` floats), in parallel over frames with rayon.
@@ -263,9 +249,12 @@ impl FastNet {
             .collect()
     }
 
+    /// The whole pass for one instruction set `S`, `P` output pixels x `V` vectors (= [`L`]
+    /// channels) per register tile.
     #[inline(always)]
-    fn forward_inline<const T: usize, const FMA: bool>(
+    fn forward_simd<S: Simd, const P: usize, const V: usize>(
         &self,
+        simd: S,
         input: &[f32],
         scratch: &mut Scratch,
     ) -> [f32; 3] {
@@ -274,7 +263,7 @@ impl FastNet {
         let (mut src, mut dst) = (a, b);
         let mut s = self.input_size;
         for l in &self.layers {
-            s = layer::<T, FMA>(l, &src[..], s, &mut dst[..], rows);
+            s = layer::<S, P, V>(simd, l, &src[..], s, &mut dst[..], rows);
             std::mem::swap(&mut src, &mut dst);
         }
         [src[0], src[1], src[2]]
@@ -282,28 +271,52 @@ impl FastNet {
 }
 
 /// One forward pass as a [`pulp::WithSimd`] operation: `with_simd` is inlined into pulp's
-/// `#[target_feature]` function, and everything below it is `#[inline(always)]`, so the whole
+/// `#[target_feature]` function and everything below it is `#[inline(always)]`, so the whole
 /// pass is compiled for that instruction set (a closure would not be: its body is a separate
-/// function without the target features, measured 15x slower).
-struct Fwd<'a, const T: usize, const FMA: bool> {
+/// function without the target features). The arithmetic is written with pulp's vector types
+/// (`S::f32s`) rather than left to the auto-vectoriser: the same tile as plain loops over
+/// `[f32; 32]` arrays measured 7.8 ms a frame, 2x slower than burn flex.
+struct Fwd<'a> {
     net: &'a FastNet,
     input: &'a [f32],
     scratch: &'a mut Scratch,
 }
 
-impl<const T: usize, const FMA: bool> pulp::WithSimd for Fwd<'_, T, FMA> {
+impl pulp::WithSimd for Fwd<'_> {
     type Output = [f32; 3];
 
     #[inline(always)]
-    fn with_simd<S: pulp::Simd>(self, _simd: S) -> [f32; 3] {
-        self.net.forward_inline::<T, FMA>(self.input, self.scratch)
+    fn with_simd<S: Simd>(self, simd: S) -> [f32; 3] {
+        let (net, x, s) = (self.net, self.input, self.scratch);
+        // Register tiles: AVX-512 has 32 vector registers (8 x 2 accumulators), AVX2 16
+        // (3 x 4), the scalar fallback keeps one pixel.
+        match S::F32_LANES {
+            16 => net.forward_simd::<S, 8, 2>(simd, x, s),
+            8 => net.forward_simd::<S, 3, 4>(simd, x, s),
+            4 => net.forward_simd::<S, 2, 8>(simd, x, s),
+            _ => net.forward_simd::<S, 1, L>(simd, x, s),
+        }
     }
+}
+
+/// [`L`] floats as `V` vectors.
+#[inline(always)]
+fn load<S: Simd, const V: usize>(x: &[f32; L]) -> [S::f32s; V] {
+    let (head, _) = S::as_simd_f32s(&x[..]);
+    std::array::from_fn(|v| head[v])
+}
+
+#[inline(always)]
+fn store<S: Simd, const V: usize>(out: &mut [f32; L], v: &[S::f32s; V]) {
+    let (head, _) = S::as_mut_simd_f32s(&mut out[..]);
+    head[..V].copy_from_slice(v);
 }
 
 /// `P` output pixels (row `oy`, columns `ox..ox + P`) of one weight block.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn tile<const P: usize, const FMA: bool>(
+fn tile<S: Simd, const P: usize, const V: usize>(
+    simd: S,
     inp: &[f32],
     w_in: usize,
     l: &Layer,
@@ -315,31 +328,32 @@ fn tile<const P: usize, const FMA: bool>(
 ) {
     let (k, cin) = (l.k, l.cin);
     let kc = k * cin;
-    let mut acc = [*bias; P];
+    let mut acc = [load::<S, V>(bias); P];
     for ky in 0..k {
         let base = ((oy + ky) * w_in + ox) * cin;
         // The window of pixel p for this kernel row is inp[base + p cin ..][..k cin].
         let x = &inp[base..base + (P - 1) * cin + kc];
         let wk = &ws[ky * kc..(ky + 1) * kc];
-        for (t, wv) in wk.iter().enumerate() {
-            for p in 0..P {
-                let xv = x[p * cin + t];
-                for j in 0..L {
-                    acc[p][j] = if FMA {
-                        xv.mul_add(wv[j], acc[p][j])
-                    } else {
-                        xv * wv[j] + acc[p][j]
-                    };
+        for (t, w) in wk.iter().enumerate() {
+            let wv = load::<S, V>(w);
+            for (p, a) in acc.iter_mut().enumerate() {
+                let xv = simd.splat_f32s(x[p * cin + t]);
+                for v in 0..V {
+                    a[v] = simd.mul_add_f32s(xv, wv[v], a[v]);
                 }
             }
         }
     }
-    out[..P].copy_from_slice(&acc);
+    for (o, a) in out[..P].iter_mut().zip(&acc) {
+        store::<S, V>(o, a);
+    }
 }
 
-/// One output row of one block into `out[..ow]`, in tiles of `T` pixels.
+/// One output row of one block into `out[..ow]`, in tiles of `P` pixels, then 4, 2, 1.
 #[inline(always)]
-fn conv_row<const T: usize, const FMA: bool>(
+#[allow(clippy::too_many_arguments)]
+fn conv_row<S: Simd, const P: usize, const V: usize>(
+    simd: S,
     inp: &[f32],
     w_in: usize,
     ow: usize,
@@ -350,22 +364,28 @@ fn conv_row<const T: usize, const FMA: bool>(
 ) {
     let (ws, bias) = (&blk.0[..], &blk.1);
     let mut ox = 0;
-    while ox + T <= ow {
-        tile::<T, FMA>(inp, w_in, l, ws, bias, oy, ox, &mut out[ox..]);
-        ox += T;
+    while ox + P <= ow {
+        tile::<S, P, V>(simd, inp, w_in, l, ws, bias, oy, ox, &mut out[ox..]);
+        ox += P;
     }
-    while ox + 2 <= ow {
-        tile::<2, FMA>(inp, w_in, l, ws, bias, oy, ox, &mut out[ox..]);
+    if P > 4 && ox + 4 <= ow {
+        tile::<S, 4, V>(simd, inp, w_in, l, ws, bias, oy, ox, &mut out[ox..]);
+        ox += 4;
+    }
+    while P > 2 && ox + 2 <= ow {
+        tile::<S, 2, V>(simd, inp, w_in, l, ws, bias, oy, ox, &mut out[ox..]);
         ox += 2;
     }
-    if ox < ow {
-        tile::<1, FMA>(inp, w_in, l, ws, bias, oy, ox, &mut out[ox..]);
+    while ox < ow {
+        tile::<S, 1, V>(simd, inp, w_in, l, ws, bias, oy, ox, &mut out[ox..]);
+        ox += 1;
     }
 }
 
 /// One layer: `inp` is `s x s x cin` (HWC); writes `s' x s' x cout` into `out`, returns `s'`.
 #[inline(always)]
-fn layer<const T: usize, const FMA: bool>(
+fn layer<S: Simd, const P: usize, const V: usize>(
+    simd: S,
     l: &Layer,
     inp: &[f32],
     s: usize,
@@ -376,31 +396,37 @@ fn layer<const T: usize, const FMA: bool>(
     let cout = l.cout;
     let (r0, r1) = rows.split_at_mut(o);
     let r1 = &mut r1[..o];
+    let mut m = [0.0f32; L];
+    let act = |v: [S::f32s; V]| -> [S::f32s; V] {
+        if l.tanh {
+            v.map(|x| tanh_simd(simd, x))
+        } else {
+            v
+        }
+    };
     for (bi, blk) in l.blocks.iter().enumerate() {
         let c0 = bi * L;
         let nc = L.min(cout - c0);
         if l.pool {
             let p = o / 2;
             for py in 0..p {
-                conv_row::<T, FMA>(inp, s, o, l, blk, 2 * py, r0);
-                conv_row::<T, FMA>(inp, s, o, l, blk, 2 * py + 1, r1);
+                conv_row::<S, P, V>(simd, inp, s, o, l, blk, 2 * py, r0);
+                conv_row::<S, P, V>(simd, inp, s, o, l, blk, 2 * py + 1, r1);
                 for px in 0..p {
-                    let (a, b, c, d) = (&r0[2 * px], &r0[2 * px + 1], &r1[2 * px], &r1[2 * px + 1]);
-                    let mut m = [0.0f32; L];
-                    for j in 0..L {
-                        m[j] = a[j].max(b[j]).max(c[j].max(d[j]));
-                    }
-                    if l.tanh {
-                        m = tanh_l(&m);
-                    }
+                    let [a, b] = [&r0[2 * px], &r0[2 * px + 1]].map(load::<S, V>);
+                    let [c, d] = [&r1[2 * px], &r1[2 * px + 1]].map(load::<S, V>);
+                    let mx: [S::f32s; V] = std::array::from_fn(|v| {
+                        simd.max_f32s(simd.max_f32s(a[v], b[v]), simd.max_f32s(c[v], d[v]))
+                    });
+                    store::<S, V>(&mut m, &act(mx));
                     out[(py * p + px) * cout + c0..][..nc].copy_from_slice(&m[..nc]);
                 }
             }
         } else {
             for oy in 0..o {
-                conv_row::<T, FMA>(inp, s, o, l, blk, oy, r0);
+                conv_row::<S, P, V>(simd, inp, s, o, l, blk, oy, r0);
                 for ox in 0..o {
-                    let m = if l.tanh { tanh_l(&r0[ox]) } else { r0[ox] };
+                    store::<S, V>(&mut m, &act(load::<S, V>(&r0[ox])));
                     out[(oy * o + ox) * cout + c0..][..nc].copy_from_slice(&m[..nc]);
                 }
             }
@@ -409,13 +435,39 @@ fn layer<const T: usize, const FMA: bool>(
     if l.pool { o / 2 } else { o }
 }
 
+// Eigen's `ptanh_float` coefficients (see [`tanh_approx`]).
+const CLAMP: f32 = 7.905_311;
+const A1: f32 = 4.893_524_6e-3;
+const A3: f32 = 6.372_619_3e-4;
+const A5: f32 = 1.485_722_4e-5;
+const A7: f32 = 5.122_297e-8;
+const A9: f32 = -8.604_672e-11;
+const A11: f32 = 2.000_188e-13;
+const A13: f32 = -2.760_768_5e-16;
+const B0: f32 = 4.893_525e-3;
+const B2: f32 = 2.268_434_7e-3;
+const B4: f32 = 1.185_347e-4;
+const B6: f32 = 1.198_258_4e-6;
+const TINY: f32 = 4e-4;
+
+/// [`tanh_approx`] on a vector, the same operations in the same order.
 #[inline(always)]
-fn tanh_l(x: &[f32; L]) -> [f32; L] {
-    let mut y = [0.0f32; L];
-    for j in 0..L {
-        y[j] = tanh_approx(x[j]);
+fn tanh_simd<S: Simd>(simd: S, x: S::f32s) -> S::f32s {
+    let k = |v: f32| simd.splat_f32s(v);
+    let c = simd.min_f32s(simd.max_f32s(x, k(-CLAMP)), k(CLAMP));
+    let x2 = simd.mul_f32s(c, c);
+    let mut p = simd.mul_add_f32s(x2, k(A13), k(A11));
+    for a in [A9, A7, A5, A3, A1] {
+        p = simd.mul_add_f32s(x2, p, k(a));
     }
-    y
+    let p = simd.mul_f32s(c, p);
+    let mut q = simd.mul_add_f32s(x2, k(B6), k(B4));
+    for b in [B2, B0] {
+        q = simd.mul_add_f32s(x2, q, k(b));
+    }
+    let r = simd.div_f32s(p, q);
+    let small = simd.less_than_f32s(simd.abs_f32s(x), k(TINY));
+    simd.select_f32s(small, x, r)
 }
 
 /// tanh as a rational function (Eigen's `ptanh_float` coefficients): odd numerator of degree
@@ -423,32 +475,19 @@ fn tanh_l(x: &[f32; L]) -> [f32; L] {
 /// +-1 in f32), and x itself for |x| < 4e-4.
 #[inline(always)]
 pub fn tanh_approx(x: f32) -> f32 {
-    const CLAMP: f32 = 7.905_311;
-    const A1: f32 = 4.893_524_6e-3;
-    const A3: f32 = 6.372_619_3e-4;
-    const A5: f32 = 1.485_722_4e-5;
-    const A7: f32 = 5.122_297e-8;
-    const A9: f32 = -8.604_672e-11;
-    const A11: f32 = 2.000_188e-13;
-    const A13: f32 = -2.760_768_5e-16;
-    const B0: f32 = 4.893_525e-3;
-    const B2: f32 = 2.268_434_7e-3;
-    const B4: f32 = 1.185_347e-4;
-    const B6: f32 = 1.198_258_4e-6;
     let c = x.clamp(-CLAMP, CLAMP);
     let x2 = c * c;
     let mut p = x2.mul_add(A13, A11);
-    p = x2.mul_add(p, A9);
-    p = x2.mul_add(p, A7);
-    p = x2.mul_add(p, A5);
-    p = x2.mul_add(p, A3);
-    p = x2.mul_add(p, A1);
+    for a in [A9, A7, A5, A3, A1] {
+        p = x2.mul_add(p, a);
+    }
     let p = c * p;
     let mut q = x2.mul_add(B6, B4);
-    q = x2.mul_add(q, B2);
-    q = x2.mul_add(q, B0);
+    for b in [B2, B0] {
+        q = x2.mul_add(q, b);
+    }
     let r = p / q;
-    if x.abs() < 4e-4 { x } else { r }
+    if x.abs() < TINY { x } else { r }
 }
 
 /// What [`bench`] measured (medians), in the current rayon pool.
@@ -474,12 +513,20 @@ pub struct BenchReport {
 
 /// Name of the instruction set [`FastNet::forward`] dispatches to on this CPU.
 pub fn simd_name() -> &'static str {
-    match pulp::Arch::new() {
-        #[cfg(target_arch = "x86_64")]
-        pulp::Arch::V4(_) => "x86-64-v4 (AVX-512)",
-        #[allow(unreachable_patterns)]
-        _ => "scalar",
+    struct Name;
+    impl pulp::WithSimd for Name {
+        type Output = &'static str;
+        #[inline(always)]
+        fn with_simd<S: Simd>(self, _: S) -> &'static str {
+            match S::F32_LANES {
+                16 => "16 lanes (AVX-512)",
+                8 => "8 lanes (AVX2 + FMA)",
+                4 => "4 lanes",
+                _ => "scalar",
+            }
+        }
     }
+    pulp::Arch::new().dispatch(Name)
 }
 
 fn median_ms(mut v: Vec<f64>) -> f64 {
@@ -604,6 +651,36 @@ mod tests {
         // Odd, bounded, monotone at the clamp.
         assert_eq!(tanh_approx(-0.3), -tanh_approx(0.3));
         assert!(tanh_approx(1e30) <= 1.0 && tanh_approx(-1e30) >= -1.0);
+    }
+
+    #[test]
+    fn tanh_simd_is_tanh_approx() {
+        struct Check;
+        impl pulp::WithSimd for Check {
+            type Output = f32;
+            #[inline(always)]
+            fn with_simd<S: Simd>(self, simd: S) -> f32 {
+                let xs: Vec<f32> = (0..4096)
+                    .map(|i| -10.0 + 20.0 * i as f32 / 4095.0)
+                    .chain([0.0, 1e-5, -3e-4, 4e-4, 1e30, -1e30])
+                    .collect();
+                let mut worst = 0.0f32;
+                for c in xs.chunks(S::F32_LANES) {
+                    let v = simd.partial_load_f32s(c);
+                    let mut y = vec![0.0f32; S::F32_LANES];
+                    simd.partial_store_f32s(&mut y, tanh_simd(simd, v));
+                    for (x, y) in c.iter().zip(&y) {
+                        worst = worst.max((tanh_approx(*x) - y).abs());
+                    }
+                }
+                worst
+            }
+        }
+        let worst = pulp::Arch::new().dispatch(Check);
+        assert!(
+            worst <= 1e-7,
+            "vector tanh differs from the scalar one by {worst}"
+        );
     }
 
     fn burn_forward(net: &HeadPoseNet, x: &[f32], n: usize, device: &Device) -> Vec<f32> {
