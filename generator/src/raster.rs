@@ -79,6 +79,12 @@ impl RenderTarget {
         if v > 0.0 { 1.0 / v } else { 0.0 }
     }
 
+    /// The 1/z buffer (1/mm, 0 where empty), row-major.
+    #[inline]
+    pub fn inv_z(&self) -> &[f32] {
+        &self.inv_z
+    }
+
     /// The whole depth buffer in mm, 0 where empty.
     pub fn depth_mm(&self) -> Vec<f32> {
         (0..self.inv_z.len()).map(|i| self.depth_at(i)).collect()

@@ -589,23 +589,98 @@ impl FastRng {
     }
 }
 
+/// Per-thread working buffers of the Kinect v1 model, reused from frame to frame (the model
+/// allocates nothing per frame once they have grown to the largest region seen).
+#[derive(Default)]
+struct V1Work {
+    z: Vec<f32>,
+    owner: Vec<u8>,
+    cos_t: Vec<f32>,
+    mat: Vec<Material>,
+    kraw: Vec<f32>,
+    /// Stage 0 row scratch: the projector-side position of each pixel of the row.
+    xp: Vec<f32>,
+    /// After the jitter: disparity and the nearest tap's owner, angle, material and depth.
+    k: Vec<f32>,
+    owner_j: Vec<u8>,
+    cos_j: Vec<f32>,
+    mat_j: Vec<Material>,
+    z_j: Vec<f32>,
+    noise: NoiseWork,
+    sat: Vec<u32>,
+    near_edge: Vec<f32>,
+    win_tmp: Vec<f32>,
+    neg_kmin: Vec<f32>,
+    dropped: Vec<bool>,
+    seeds: Vec<usize>,
+    stack: Vec<usize>,
+}
+
+thread_local! {
+    static V1_WORK: std::cell::RefCell<V1Work> = std::cell::RefCell::default();
+}
+
+/// `v` cleared and refilled with `n` copies of `x`, keeping its allocation.
+#[inline]
+fn refill<T: Clone>(v: &mut Vec<T>, n: usize, x: T) {
+    v.clear();
+    v.resize(n, x);
+}
+
+/// `v.round() as i32` without the `roundf` call (round half away from zero, exact).
+#[inline]
+fn round_i32(v: f32) -> i32 {
+    if v.abs() < 4_194_304.0 {
+        let i = v as i32;
+        let f = v - i as f32;
+        i + (f >= 0.5) as i32 - (f <= -0.5) as i32
+    } else {
+        v.round() as i32
+    }
+}
+
+/// A measured raw disparity (not [`INVALID`]).
+#[inline]
+fn valid(k: f32) -> bool {
+    k > INVALID
+}
+
+/// OpenNI depth (mm) of every raw shift 0..2048, 0 where the table has none.
+fn openni_lut() -> &'static [u16; 2048] {
+    static LUT: std::sync::OnceLock<[u16; 2048]> = std::sync::OnceLock::new();
+    LUT.get_or_init(|| std::array::from_fn(|k| kinect_table_depth(k as i32).unwrap_or(0)))
+}
+
 fn kinect_v1(view: &SceneView, p: &KinectV1, d: &KinectV1Drawn, seed: u64) -> DepthImage {
+    V1_WORK.with(|w| kinect_v1_in(view, p, d, seed, &mut w.borrow_mut()))
+}
+
+fn kinect_v1_in(
+    view: &SceneView,
+    p: &KinectV1,
+    d: &KinectV1Drawn,
+    seed: u64,
+    wk: &mut V1Work,
+) -> DepthImage {
     let t = view.target;
     let (iw, ih) = (t.width as usize, t.height as usize);
     let mut out = DepthImage::new(t.width, t.height);
     let Some((bx0, by0, bx1, by1)) = t.bounds() else {
         return out;
     };
-    // Nearest surface, for the widest shadow the person can cast on the wall.
-    let mut z_near = f32::INFINITY;
-    for y in by0..=by1 {
-        for x in bx0..=bx1 {
-            let z = t.depth_at((y * t.width + x) as usize);
-            if z > 0.0 && z < z_near {
-                z_near = z;
-            }
-        }
+    // Nearest surface, for the widest shadow the person can cast on the wall (1 / the largest
+    // 1/z: division is monotonic, so this is the smallest depth exactly).
+    let inv_z = t.inv_z();
+    let mut inv_max = 0f32;
+    for y in by0 as usize..=by1 as usize {
+        let row = &inv_z[y * iw + bx0 as usize..=y * iw + bx1 as usize];
+        inv_max = row.iter().fold(inv_max, |m, &v| m.max(v));
     }
+    let z_near = if inv_max > 0.0 {
+        1.0 / inv_max
+    } else {
+        f32::INFINITY
+    };
     // Work on the person's bounds plus room for shadows and windows; the wall fills the rest of
     // the region so windows at the silhouette see a far surface, as the real sensor did.
     let fb = view.k.fx * d.baseline_mm;
@@ -619,77 +694,163 @@ fn kinect_v1(view: &SceneView, p: &KinectV1, d: &KinectV1Drawn, seed: u64) -> De
         iw,
         ih,
     );
+    let (w, h) = (r.w, r.h);
     let n = r.len();
+
+    v1_surfaces(view, d, fb as f32, &r, wk);
+    v1_jitter(&r, d.jitter_px as f32, stage_seed(seed, 2), wk);
+    v1_noise(&r, d, seed, wk);
+    let win = p.window_px.max(1) as usize | 1;
+    v1_windows(&r, d, win, wk);
+    v1_grazing(&r, d, stage_seed(seed, 6), wk);
+
+    // Stage 7: material blob dropout: seeds by material, each grown to a random connected blob of
+    // lognormal size.
+    let mut rng = FastRng::new(stage_seed(seed, 7));
+    grow_blobs(
+        &r,
+        &wk.owner_j,
+        &wk.mat_j,
+        &p.blobs,
+        d.dropout,
+        &mut rng,
+        &mut wk.dropped,
+        &mut wk.stack,
+    );
+
+    // Stages 8-10: quantise on the table, range limit, background removal.
+    let lut = openni_lut();
+    for y in 0..h {
+        let row = (y + r.y0) * iw + r.x0;
+        let dst = &mut out.data[row..row + w];
+        let li0 = y * w;
+        for (x, o) in dst.iter_mut().enumerate() {
+            let li = li0 + x;
+            if wk.owner_j[li] != SURFACE
+                || !valid(wk.k[li])
+                || wk.dropped[li]
+                || (wk.z_j[li] as f64) < d.z_min_mm
+            {
+                continue;
+            }
+            let q = round_i32(wk.k[li]);
+            if (0..2048).contains(&q) {
+                *o = lut[q as usize];
+            }
+        }
+    }
+    debug_assert_eq!(n, wk.k.len());
+    out
+}
+
+/// Stage 0: depth, owner (person or wall), incidence cosine and material per pixel; stage 1:
+/// projector shadow, by a right-to-left row scan (kinect.md 1.5); stage 3: raw disparity.
+#[inline(never)]
+fn v1_surfaces(view: &SceneView, d: &KinectV1Drawn, fb32: f32, r: &Region, wk: &mut V1Work) {
+    let t = view.target;
+    let iw = t.width as usize;
+    let (w, n) = (r.w, r.len());
     let (fx, fy, cx, cy) = (
         view.k.fx as f32,
         view.k.fy as f32,
         view.k.cx as f32,
         view.k.cy as f32,
     );
-
-    // Stage 0: depth, owner (person or wall), incidence cosine and material per pixel; stage 1:
-    // projector shadow, by a right-to-left row scan (kinect.md 1.5). Stage 3: raw disparity.
-    let mut z = vec![0f32; n];
-    let mut owner = vec![WALL; n];
-    let mut cos_t = vec![1f32; n];
-    let mut mat = vec![Material::Other; n];
-    let mut kraw = vec![INVALID; n];
+    refill(&mut wk.z, n, 0.0);
+    refill(&mut wk.owner, n, WALL);
+    refill(&mut wk.cos_t, n, 1.0);
+    refill(&mut wk.mat, n, Material::Other);
+    refill(&mut wk.kraw, n, INVALID);
+    refill(&mut wk.xp, w, 0.0);
+    let wall_z = d.wall_mm as f32;
     let wall_k = kinect_raw(d.wall_mm) as f32;
-    let fb32 = fb as f32;
+    let (doff, c) = (kinect::DOFF as f32, kinect::C as f32);
+    let ray_x: Vec<f32> = (0..w).map(|x| ((x + r.x0) as f32 - cx) / fx).collect();
     for y in 0..r.h {
         let gy = y + r.y0;
-        let mut m = f32::INFINITY;
-        for x in (0..r.w).rev() {
-            let gx = x + r.x0;
-            let gi = gy * iw + gx;
-            let li = y * r.w + x;
-            let tri = t.tri[gi];
-            let (zi, ki) = if tri == NO_TRIANGLE {
-                (d.wall_mm as f32, wall_k)
+        let g0 = gy * iw + r.x0;
+        let tri = &t.tri[g0..g0 + w];
+        let li0 = y * w;
+        let z = &mut wk.z[li0..li0 + w];
+        // Depth and projector-side position, every pixel (vectorisable).
+        for x in 0..w {
+            let zi = if tri[x] == NO_TRIANGLE {
+                wall_z
             } else {
-                let zi = t.depth_at(gi);
-                owner[li] = SURFACE;
-                let nrm = triangle_normal(view.verts_cam, &view.triangles[tri as usize]);
-                let ray = Vec3::new((gx as f32 - cx) / fx, (gy as f32 - cy) / fy, 1.0);
-                cos_t[li] = (-nrm.dot(ray) / ray.length()).clamp(0.0, 1.0);
-                mat[li] = view.materials[tri as usize];
-                (zi, (kinect::DOFF as f32) - (kinect::C as f32) / zi)
+                t.depth_at(g0 + x)
             };
-            z[li] = zi;
-            let xp = gx as f32 - fb32 / zi;
+            z[x] = zi;
+            wk.xp[x] = (x + r.x0) as f32 - fb32 / zi;
+        }
+        // The shadow scan: a pixel is lit when nothing to its right projects left of it.
+        let kraw = &mut wk.kraw[li0..li0 + w];
+        let mut m = f32::INFINITY;
+        for x in (0..w).rev() {
+            let xp = wk.xp[x];
             if xp < m {
                 m = xp;
-                kraw[li] = ki;
+                kraw[x] = if tri[x] == NO_TRIANGLE {
+                    wall_k
+                } else {
+                    doff - c / z[x]
+                };
             }
         }
+        // Surface attributes.
+        let ry = (gy as f32 - cy) / fy;
+        // Neighbouring pixels mostly share a triangle: its normal and material are looked up once
+        // a run.
+        let mut last = NO_TRIANGLE;
+        let (mut nrm, mut last_mat) = (Vec3::ZERO, Material::Other);
+        for x in 0..w {
+            let ti = tri[x];
+            if ti == NO_TRIANGLE {
+                continue;
+            }
+            if ti != last {
+                last = ti;
+                nrm = triangle_normal(view.verts_cam, &view.triangles[ti as usize]);
+                last_mat = view.materials[ti as usize];
+            }
+            wk.mat[li0 + x] = last_mat;
+            let ray = Vec3::new(ray_x[x], ry, 1.0);
+            wk.cos_t[li0 + x] = (-nrm.dot(ray) / ray.length()).clamp(0.0, 1.0);
+            wk.owner[li0 + x] = SURFACE;
+        }
     }
+}
 
-    // Stage 2: lateral jitter, nearest neighbour, or bilinear where all four taps agree within one
-    // raw step (never mixing depths across an edge). Owner, angle and material follow the
-    // nearest tap.
-    let mut rng = FastRng::new(stage_seed(seed, 2));
-    let mut k = vec![INVALID; n];
-    let mut src = vec![0u32; n];
-    let js = d.jitter_px as f32;
-    let (wmax, hmax) = ((r.w - 1) as f32, (r.h - 1) as f32);
-    for y in 0..r.h {
-        for x in 0..r.w {
+/// Stage 2: lateral jitter, nearest neighbour, or bilinear where all four taps agree within one
+/// raw step (never mixing depths across an edge). Owner, angle, material and depth follow the
+/// nearest tap.
+#[inline(never)]
+fn v1_jitter(r: &Region, js: f32, seed: u64, wk: &mut V1Work) {
+    let (w, h, n) = (r.w, r.h, r.len());
+    let mut rng = FastRng::new(seed);
+    refill(&mut wk.k, n, INVALID);
+    refill(&mut wk.owner_j, n, WALL);
+    refill(&mut wk.cos_j, n, 1.0);
+    refill(&mut wk.mat_j, n, Material::Other);
+    refill(&mut wk.z_j, n, 0.0);
+    let (wmax, hmax) = ((w - 1) as f32, (h - 1) as f32);
+    let kraw = &wk.kraw[..n];
+    for y in 0..h {
+        for x in 0..w {
             let sx = (x as f32 + rng.gauss() * js).clamp(0.0, wmax);
             let sy = (y as f32 + rng.gauss() * js).clamp(0.0, hmax);
             let (fx0, fy0) = (sx as usize, sy as usize);
-            let (fx1, fy1) = ((fx0 + 1).min(r.w - 1), (fy0 + 1).min(r.h - 1));
+            let (fx1, fy1) = ((fx0 + 1).min(w - 1), (fy0 + 1).min(h - 1));
             let taps = [
-                kraw[fy0 * r.w + fx0],
-                kraw[fy0 * r.w + fx1],
-                kraw[fy1 * r.w + fx0],
-                kraw[fy1 * r.w + fx1],
+                kraw[fy0 * w + fx0],
+                kraw[fy0 * w + fx1],
+                kraw[fy1 * w + fx0],
+                kraw[fy1 * w + fx1],
             ];
             let lo = taps[0].min(taps[1]).min(taps[2].min(taps[3]));
             let hi = taps[0].max(taps[1]).max(taps[2].max(taps[3]));
-            let li = y * r.w + x;
-            let ni = (sy + 0.5) as usize * r.w + (sx + 0.5) as usize;
-            src[li] = ni as u32;
-            k[li] = if lo > INVALID && hi - lo <= 1.0 {
+            let li = y * w + x;
+            let ni = (sy + 0.5) as usize * w + (sx + 0.5) as usize;
+            wk.k[li] = if lo > INVALID && hi - lo <= 1.0 {
                 let (ax, ay) = (sx - fx0 as f32, sy - fy0 as f32);
                 let top = taps[0] + (taps[1] - taps[0]) * ax;
                 let bot = taps[2] + (taps[3] - taps[2]) * ax;
@@ -697,123 +858,140 @@ fn kinect_v1(view: &SceneView, p: &KinectV1, d: &KinectV1Drawn, seed: u64) -> De
             } else {
                 kraw[ni]
             };
+            wk.owner_j[li] = wk.owner[ni];
+            wk.cos_j[li] = wk.cos_t[ni];
+            wk.mat_j[li] = wk.mat[ni];
+            wk.z_j[li] = wk.z[ni];
         }
     }
-    let owner: Vec<u8> = src.iter().map(|&i| owner[i as usize]).collect();
-    let cos_t: Vec<f32> = src.iter().map(|&i| cos_t[i as usize]).collect();
-    let mat: Vec<Material> = src.iter().map(|&i| mat[i as usize]).collect();
-    let z: Vec<f32> = src.iter().map(|&i| z[i as usize]).collect();
-    drop(kraw);
+}
 
-    // Stage 4: correlated disparity noise with the [NIL] angle term, g = sigma(z, theta) / sigma(z, 0).
-    let noise = correlated_noise(&r, d.noise_corr_px as f32, stage_seed(seed, 4));
+/// Stage 4: correlated disparity noise with the [NIL] angle term, g = sigma(z, theta) / sigma(z, 0).
+#[inline(never)]
+fn v1_noise(r: &Region, d: &KinectV1Drawn, seed: u64, wk: &mut V1Work) {
+    let w = r.w;
     let nk = d.noise_k as f32;
-    for li in 0..n {
-        if k[li] == INVALID {
-            continue;
+    let V1Work {
+        k,
+        owner_j,
+        cos_j,
+        z_j,
+        noise,
+        ..
+    } = wk;
+    noise.rows(r, d.noise_corr_px as f32, stage_seed(seed, 4), |y, row| {
+        let li0 = y * w;
+        for (x, &nv) in row.iter().enumerate() {
+            let li = li0 + x;
+            if k[li] == INVALID {
+                continue;
+            }
+            let mut g = 1.0;
+            if owner_j[li] == SURFACE {
+                let zm = z_j[li] * 1e-3;
+                let base = 0.0012 + 0.0019 * (zm - 0.4) * (zm - 0.4);
+                g += angle_noise_term(cos_j[li]) / (zm.sqrt() * base);
+            }
+            k[li] += nk * g * nv;
         }
-        let mut g = 1.0;
-        if owner[li] == SURFACE {
-            let zm = z[li] * 1e-3;
-            let base = 0.0012 + 0.0019 * (zm - 0.4) * (zm - 0.4);
-            g += angle_noise_term(cos_t[li]) / (zm.sqrt() * base);
-        }
-        k[li] += nk * g * noise[li];
-    }
+    });
+}
 
-    // Stage 5: window validity (edge erosion). A correlation window fails when too many of its
-    // pixels are invalid, or when it straddles a depth discontinuity and the pixel is on the far
-    // side of it (raw shift k grows with depth: far pixels have the larger k). Only true steps count (neighbours more than `STEP_K` raw units apart, not steep
-    // but continuous surfaces such as the side of a nose), and only far pixels to the left of a
-    // near edge, where the projector shadow already starts: Biwi's right-hand edges of near
-    // surfaces are direct steps with no gap (kinect.md Part 4), so the block matcher keeps the
-    // near value there.
-    let valid: Vec<bool> = k.iter().map(|&v| v > INVALID).collect();
-    let win = p.window_px.max(1) as usize | 1;
-    let invalid_share = box_share(&r, &valid, win);
-    let mut near_edge = vec![INVALID; n];
-    for y in 0..r.h {
-        for x in 0..r.w {
-            let li = y * r.w + x;
+/// Stage 5: window validity (edge erosion). A correlation window fails when too many of its
+/// pixels are invalid, or when it straddles a depth discontinuity and the pixel is on the far
+/// side of it (raw shift k grows with depth: far pixels have the larger k). Only true steps
+/// count (neighbours more than `STEP_K` raw units apart, not steep but continuous surfaces such
+/// as the side of a nose), and only far pixels to the left of a near edge, where the projector
+/// shadow already starts: Biwi's right-hand edges of near surfaces are direct steps with no gap
+/// (kinect.md Part 4), so the block matcher keeps the near value there.
+#[inline(never)]
+fn v1_windows(r: &Region, d: &KinectV1Drawn, win: usize, wk: &mut V1Work) {
+    let (w, h, n) = (r.w, r.h, r.len());
+    let k = &wk.k[..n];
+    // Summed-area table of invalid pixels.
+    refill(&mut wk.sat, (w + 1) * (h + 1), 0);
+    for y in 0..h {
+        let mut row = 0u32;
+        for x in 0..w {
+            row += !valid(k[y * w + x]) as u32;
+            wk.sat[(y + 1) * (w + 1) + x + 1] = wk.sat[y * (w + 1) + x + 1] + row;
+        }
+    }
+    // The near side of a step: a valid neighbour farther by more than `STEP_K`; negated, so the
+    // window maximum below finds the nearest edge (smallest k).
+    refill(&mut wk.near_edge, n, INVALID);
+    for y in 0..h {
+        for x in 0..w {
+            let li = y * w + x;
             let kv = k[li];
             if kv == INVALID {
                 continue;
             }
-            // The near side of a step: a valid neighbour farther by more than `STEP_K`.
             let farther = |j: usize| k[j] > INVALID && k[j] - kv > STEP_K;
             let step = (x > 0 && farther(li - 1))
-                || (x + 1 < r.w && farther(li + 1))
-                || (y > 0 && farther(li - r.w))
-                || (y + 1 < r.h && farther(li + r.w));
+                || (x + 1 < w && farther(li + 1))
+                || (y > 0 && farther(li - w))
+                || (y + 1 < h && farther(li + w));
             if step {
-                // Negated, so the window maximum below finds the nearest edge (smallest k).
-                near_edge[li] = -kv;
+                wk.near_edge[li] = -kv;
             }
         }
     }
     // Minus the smallest near-edge k within reach on the right (-inf where there is none).
-    let neg_kmin = window_max_right(&r, &near_edge, win);
+    window_max_right_into(r, &wk.near_edge, win, &mut wk.win_tmp, &mut wk.neg_kmin);
     let (share_lim, spread_lim) = (d.window_invalid_share as f32, d.window_spread_k as f32);
-    let mut dropped = vec![false; n];
-    for li in 0..n {
-        if valid[li] && (invalid_share[li] > share_lim || k[li] + neg_kmin[li] > spread_lim) {
-            dropped[li] = true;
+    refill(&mut wk.dropped, n, false);
+    let half = win / 2;
+    let area = (win * win) as f32;
+    let sat = &wk.sat;
+    for y in 0..h {
+        let (ya, yb) = (y.saturating_sub(half), (y + half + 1).min(h));
+        for x in 0..w {
+            let li = y * w + x;
+            if !valid(k[li]) {
+                continue;
+            }
+            let (xa, xb) = (x.saturating_sub(half), (x + half + 1).min(w));
+            let inside = sat[yb * (w + 1) + xb] + sat[ya * (w + 1) + xa]
+                - sat[ya * (w + 1) + xb]
+                - sat[yb * (w + 1) + xa];
+            let counted = ((yb - ya) * (xb - xa)) as f32;
+            let share = (inside as f32 + (area - counted)) / area;
+            if share > share_lim || k[li] + wk.neg_kmin[li] > spread_lim {
+                wk.dropped[li] = true;
+            }
         }
     }
+}
 
-    // Stage 6: grazing-angle dropout (a ramp in the incidence angle), seeds dilated by one pixel.
-    let mut rng = FastRng::new(stage_seed(seed, 6));
+/// Stage 6: grazing-angle dropout (a ramp in the incidence angle), seeds dilated by one pixel.
+#[inline(never)]
+fn v1_grazing(r: &Region, d: &KinectV1Drawn, seed: u64, wk: &mut V1Work) {
+    let (w, h, n) = (r.w, r.h, r.len());
+    let mut rng = FastRng::new(seed);
     let (a0, a1) = (
         d.angle_start_deg.to_radians() as f32,
         d.angle_end_deg.to_radians() as f32,
     );
     let cos_a0 = a0.cos();
-    let mut seeds = Vec::new();
+    wk.seeds.clear();
     for li in 0..n {
-        if owner[li] != SURFACE || !valid[li] || cos_t[li] >= cos_a0 {
+        if wk.owner_j[li] != SURFACE || !valid(wk.k[li]) || wk.cos_j[li] >= cos_a0 {
             continue;
         }
-        let pr = ((cos_t[li].acos() - a0) / (a1 - a0).max(1e-3)).clamp(0.0, 1.0);
+        let pr = ((wk.cos_j[li].acos() - a0) / (a1 - a0).max(1e-3)).clamp(0.0, 1.0);
         if rng.uniform() < pr {
-            seeds.push(li);
+            wk.seeds.push(li);
         }
     }
-    for li in seeds {
-        let (x, y) = (li % r.w, li / r.w);
-        for yy in y.saturating_sub(1)..=(y + 1).min(r.h - 1) {
-            for xx in x.saturating_sub(1)..=(x + 1).min(r.w - 1) {
-                dropped[yy * r.w + xx] = true;
+    for &li in &wk.seeds {
+        let (x, y) = (li % w, li / w);
+        for yy in y.saturating_sub(1)..=(y + 1).min(h - 1) {
+            for xx in x.saturating_sub(1)..=(x + 1).min(w - 1) {
+                wk.dropped[yy * w + xx] = true;
             }
         }
     }
-
-    // Stage 7: material blob dropout: seeds by material, each grown to a random connected blob of
-    // lognormal size.
-    let mut rng = FastRng::new(stage_seed(seed, 7));
-    grow_blobs(
-        &r,
-        &owner,
-        &mat,
-        &p.blobs,
-        d.dropout,
-        &mut rng,
-        &mut dropped,
-    );
-
-    // Stages 8-10: quantise on the table, range limit, background removal.
-    for y in 0..r.h {
-        let row = (y + r.y0) * iw + r.x0;
-        for x in 0..r.w {
-            let li = y * r.w + x;
-            if owner[li] != SURFACE || !valid[li] || dropped[li] || (z[li] as f64) < d.z_min_mm {
-                continue;
-            }
-            if let Some(zq) = kinect_table_depth(k[li].round() as i32) {
-                out.data[row + x] = zq;
-            }
-        }
-    }
-    out
 }
 
 /// Index of a material in [`KinectV2Drawn::reflect`].
@@ -998,6 +1176,7 @@ fn kinect_v2(view: &SceneView, p: &KinectV2, d: &KinectV2Drawn, seed: u64) -> De
         d.dropout,
         &mut rng,
         &mut dropped,
+        &mut Vec::new(),
     );
 
     // Stage 6: whole millimetres, range limits, and the depth cut that removes the wall.
@@ -1063,10 +1242,10 @@ fn grow_blobs(
     dropout: [f64; 4],
     rng: &mut FastRng,
     dropped: &mut [bool],
+    stack: &mut Vec<usize>,
 ) {
     let n = r.len();
     let thresholds = dropout.map(|v| v as f32);
-    let mut stack = Vec::new();
     for li in 0..n {
         if owner[li] != SURFACE {
             continue;
@@ -1124,96 +1303,108 @@ fn angle_noise_term(cos_t: f32) -> f32 {
     1e-4 * th * th / (q * q)
 }
 
-/// i.i.d. N(0, 1) blurred by a Gaussian of `sigma` px and rescaled back to unit variance.
-fn correlated_noise(r: &Region, sigma: f32, seed: u64) -> Vec<f32> {
-    let mut rng = FastRng::new(seed);
-    let (w, h) = (r.w, r.h);
-    if sigma <= 0.05 {
-        return (0..w * h).map(|_| rng.gauss()).collect();
-    }
-    let rad = (3.0 * sigma).ceil() as usize;
-    let mut kern: Vec<f32> = (0..=2 * rad)
-        .map(|i| {
-            let d = i as f32 - rad as f32;
-            (-d * d / (2.0 * sigma * sigma)).exp()
-        })
-        .collect();
-    let s: f32 = kern.iter().sum();
-    kern.iter_mut().for_each(|v| *v /= s);
-    // Two passes of a unit-sum kernel shrink the variance by (sum k^2)^2.
-    let gain = 1.0 / kern.iter().map(|v| v * v).sum::<f32>();
-    // White noise on a padded grid, so both passes run without bounds clamping.
-    let (pw, ph) = (w + 2 * rad, h + 2 * rad);
-    let a: Vec<f32> = (0..pw * ph).map(|_| rng.gauss()).collect();
-    let mut b = vec![0f32; w * ph];
-    for y in 0..ph {
-        let src = &a[y * pw..(y + 1) * pw];
-        let dst = &mut b[y * w..(y + 1) * w];
-        for (j, kv) in kern.iter().enumerate() {
-            for (o, s) in dst.iter_mut().zip(&src[j..j + w]) {
-                *o += kv * s;
-            }
-        }
-    }
-    let mut out = vec![0f32; w * h];
-    for y in 0..h {
-        let dst = &mut out[y * w..(y + 1) * w];
-        for (j, kv) in kern.iter().enumerate() {
-            let src = &b[(y + j) * w..(y + j + 1) * w];
-            for (o, s) in dst.iter_mut().zip(src) {
-                *o += kv * s;
-            }
-        }
-        dst.iter_mut().for_each(|v| *v *= gain);
-    }
-    out
+/// Buffers of [`NoiseWork::rows`], reused from frame to frame.
+#[derive(Default)]
+struct NoiseWork {
+    kern: Vec<f32>,
+    /// One padded row of white noise.
+    white: Vec<f32>,
+    /// The horizontally blurred rows the vertical pass needs, a ring of `2 rad + 1`.
+    ring: Vec<f32>,
+    out: Vec<f32>,
 }
 
-/// Share of invalid pixels in the `win` x `win` window around each pixel (outside = invalid).
-fn box_share(r: &Region, valid: &[bool], win: usize) -> Vec<f32> {
-    let (w, h) = (r.w, r.h);
-    let mut sat = vec![0u32; (w + 1) * (h + 1)];
-    for y in 0..h {
-        let mut row = 0u32;
-        for x in 0..w {
-            row += (!valid[y * w + x]) as u32;
-            sat[(y + 1) * (w + 1) + x + 1] = sat[y * (w + 1) + x + 1] + row;
+impl NoiseWork {
+    /// i.i.d. N(0, 1) over `r` blurred by a Gaussian of `sigma` px and rescaled back to unit
+    /// variance, handed to `f` a row at a time (`f(y, row)`, y = 0..r.h in order). The white noise
+    /// is drawn on a padded grid in row order, so both passes run without bounds clamping, and
+    /// the blur streams through a ring of rows that stays in cache.
+    fn rows(&mut self, r: &Region, sigma: f32, seed: u64, mut f: impl FnMut(usize, &[f32])) {
+        let mut rng = FastRng::new(seed);
+        let (w, h) = (r.w, r.h);
+        refill(&mut self.out, w, 0.0);
+        if sigma <= 0.05 {
+            for y in 0..h {
+                self.out.iter_mut().for_each(|v| *v = rng.gauss());
+                f(y, &self.out);
+            }
+            return;
+        }
+        let rad = (3.0 * sigma).ceil() as usize;
+        self.kern.clear();
+        self.kern.extend((0..=2 * rad).map(|i| {
+            let d = i as f32 - rad as f32;
+            (-d * d / (2.0 * sigma * sigma)).exp()
+        }));
+        let s: f32 = self.kern.iter().sum();
+        self.kern.iter_mut().for_each(|v| *v /= s);
+        // Two passes of a unit-sum kernel shrink the variance by (sum k^2)^2.
+        let gain = 1.0 / self.kern.iter().map(|v| v * v).sum::<f32>();
+        let taps = 2 * rad + 1;
+        let pw = w + 2 * rad;
+        refill(&mut self.white, pw, 0.0);
+        refill(&mut self.ring, taps * w, 0.0);
+        // Horizontal pass of padded row `y` into its ring slot.
+        let mut blur_row = |y: usize, white: &mut [f32], ring: &mut [f32], kern: &[f32]| {
+            white.iter_mut().for_each(|v| *v = rng.gauss());
+            let dst = &mut ring[(y % taps) * w..(y % taps + 1) * w];
+            dst.fill(0.0);
+            for (j, kv) in kern.iter().enumerate() {
+                for (o, s) in dst.iter_mut().zip(&white[j..j + w]) {
+                    *o += kv * s;
+                }
+            }
+        };
+        for yb in 0..taps - 1 {
+            blur_row(yb, &mut self.white, &mut self.ring, &self.kern);
+        }
+        for y in 0..h {
+            blur_row(y + taps - 1, &mut self.white, &mut self.ring, &self.kern);
+            let dst = &mut self.out[..w];
+            dst.fill(0.0);
+            for (j, kv) in self.kern.iter().enumerate() {
+                let slot = (y + j) % taps;
+                for (o, s) in dst.iter_mut().zip(&self.ring[slot * w..(slot + 1) * w]) {
+                    *o += kv * s;
+                }
+            }
+            dst.iter_mut().for_each(|v| *v *= gain);
+            f(y, dst);
         }
     }
-    let half = win / 2;
-    let area = (win * win) as f32;
-    let mut out = vec![0f32; w * h];
-    for y in 0..h {
-        let (ya, yb) = (y.saturating_sub(half), (y + half + 1).min(h));
-        for x in 0..w {
-            let (xa, xb) = (x.saturating_sub(half), (x + half + 1).min(w));
-            let inside = sat[yb * (w + 1) + xb] + sat[ya * (w + 1) + xa]
-                - sat[ya * (w + 1) + xb]
-                - sat[yb * (w + 1) + xa];
-            let counted = ((yb - ya) * (xb - xa)) as f32;
-            out[y * w + x] = (inside as f32 + (area - counted)) / area;
-        }
-    }
+}
+
+/// i.i.d. N(0, 1) blurred by a Gaussian of `sigma` px and rescaled back to unit variance.
+fn correlated_noise(r: &Region, sigma: f32, seed: u64) -> Vec<f32> {
+    let mut out = Vec::with_capacity(r.len());
+    NoiseWork::default().rows(r, sigma, seed, |_, row| out.extend_from_slice(row));
     out
 }
 
 /// Maximum over the pixels up to `win / 2` to the right (x+1..=x+win/2) and `win / 2` rows up
-/// and down: the near edges a far pixel's correlation window reaches on its right.
-fn window_max_right(r: &Region, v: &[f32], win: usize) -> Vec<f32> {
+/// and down: the near edges a far pixel's correlation window reaches on its right. Into `out`,
+/// with `tmp` as scratch.
+fn window_max_right_into(
+    r: &Region,
+    v: &[f32],
+    win: usize,
+    tmp: &mut Vec<f32>,
+    out: &mut Vec<f32>,
+) {
     let (w, h) = (r.w, r.h);
     let half = win / 2;
-    let mut padded = vec![INVALID; w + half + 1];
-    let mut tmp = vec![INVALID; w * (h + 2 * half)];
+    // Row maxima over x+1..=x+half (past the row end: nothing).
+    refill(tmp, w * (h + 2 * half), INVALID);
     for y in 0..h {
-        padded[..w].copy_from_slice(&v[y * w..(y + 1) * w]);
+        let src = &v[y * w..(y + 1) * w];
         let dst = &mut tmp[(y + half) * w..(y + half + 1) * w];
-        for j in 1..=half {
-            for (o, s) in dst.iter_mut().zip(&padded[j..j + w]) {
+        for j in 1..=half.min(w) {
+            for (o, s) in dst[..w - j].iter_mut().zip(&src[j..]) {
                 *o = o.max(*s);
             }
         }
     }
-    let mut out = vec![INVALID; w * h];
+    refill(out, w * h, INVALID);
     for y in 0..h {
         let dst = &mut out[y * w..(y + 1) * w];
         for j in 0..win {
@@ -1222,5 +1413,4 @@ fn window_max_right(r: &Region, v: &[f32], win: usize) -> Vec<f32> {
             }
         }
     }
-    out
 }
