@@ -571,9 +571,15 @@ impl FastRng {
     fn new(seed: u64) -> Self {
         FastRng(seed)
     }
+    const STEP: u64 = 0xa076_1d64_78bd_642f;
+    /// Advance by `n` draws of [`FastRng::next`] at once (the state is a counter).
+    #[inline]
+    fn skip(&mut self, n: u64) {
+        self.0 = self.0.wrapping_add(n.wrapping_mul(Self::STEP));
+    }
     #[inline]
     fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0xa076_1d64_78bd_642f);
+        self.0 = self.0.wrapping_add(Self::STEP);
         let t = (self.0 as u128).wrapping_mul((self.0 ^ 0xe703_7ed1_a0b4_28db) as u128);
         ((t >> 64) ^ t) as u64
     }
@@ -583,9 +589,52 @@ impl FastRng {
     }
     #[inline]
     fn gauss(&mut self) -> f32 {
+        Self::gauss_of(self.gauss_sum())
+    }
+    /// The integer part of [`FastRng::gauss`]: the sum of four 16-bit uniforms.
+    #[inline]
+    fn gauss_sum(&mut self) -> u32 {
         let v = self.next();
-        let s = (v & 0xffff) + ((v >> 16) & 0xffff) + ((v >> 32) & 0xffff) + (v >> 48);
+        ((v & 0xffff) + ((v >> 16) & 0xffff) + ((v >> 32) & 0xffff) + (v >> 48)) as u32
+    }
+    /// [`FastRng::gauss`] of a [`FastRng::gauss_sum`].
+    #[inline]
+    fn gauss_of(s: u32) -> f32 {
         (s as f32 * (1.0 / 65536.0) - 2.0) * 1.732_050_8
+    }
+}
+
+/// What the later stages need of a pixel's surface, decided once per source pixel in stage 0 and
+/// carried by the jitter from the nearest tap (so the jitter moves one small record, not four
+/// buffers, and the per-pixel maths runs once per pixel).
+#[derive(Debug, Clone, Copy)]
+struct Tap {
+    /// Stage 4's noise gain g = sigma(z, theta) / sigma(z, 0) (1 on the wall).
+    g: f32,
+    /// Stage 6's grazing-dropout probability (where `GRAZING` is set).
+    pr: f32,
+    /// `TAP_SURFACE`, `TAP_NEAR`, `TAP_GRAZING`.
+    bits: u8,
+    mat: Material,
+}
+
+/// A rendered surface (kept), not the implicit wall.
+const TAP_SURFACE: u8 = 1;
+/// Nearer than the sensor's minimum depth.
+const TAP_NEAR: u8 = 2;
+/// Steeper than the start of the grazing-angle ramp: a stage 6 candidate.
+const TAP_GRAZING: u8 = 4;
+const WALL_TAP: Tap = Tap {
+    g: 1.0,
+    pr: 0.0,
+    bits: 0,
+    mat: Material::Other,
+};
+
+impl Tap {
+    #[inline]
+    fn surface(&self) -> bool {
+        self.bits & TAP_SURFACE != 0
     }
 }
 
@@ -593,22 +642,24 @@ impl FastRng {
 /// allocates nothing per frame once they have grown to the largest region seen).
 #[derive(Default)]
 struct V1Work {
-    z: Vec<f32>,
-    owner: Vec<u8>,
-    cos_t: Vec<f32>,
-    mat: Vec<Material>,
+    /// Stage 0/1: raw disparity (after the shadow) and the surface record of each pixel.
     kraw: Vec<f32>,
-    /// Stage 0 row scratch: the projector-side position of each pixel of the row.
-    xp: Vec<f32>,
-    /// After the jitter: disparity and the nearest tap's owner, angle, material and depth.
+    taps: Vec<Tap>,
+    /// Per row, the first and last pixel that is not lit wall (a surface or a shadow), `(w, 0)`
+    /// where there is none.
+    spans: Vec<(usize, usize)>,
+    rows: RowWork,
+    jit: JitterWork,
+    /// After the jitter: disparity and the nearest tap's record.
     k: Vec<f32>,
-    owner_j: Vec<u8>,
-    cos_j: Vec<f32>,
-    mat_j: Vec<Material>,
-    z_j: Vec<f32>,
+    taps_j: Vec<Tap>,
     noise: NoiseWork,
-    sat: Vec<u32>,
+    /// Stage 5: per-row prefix counts, the window's column counts and the near edges.
+    row_inv: Vec<u32>,
+    col_inv: Vec<u32>,
+    hcount: Vec<u32>,
     near_edge: Vec<f32>,
+    invalid_row: Vec<f32>,
     win_tmp: Vec<f32>,
     neg_kmin: Vec<f32>,
     dropped: Vec<bool>,
@@ -694,23 +745,28 @@ fn kinect_v1_in(
         iw,
         ih,
     );
-    let (w, h) = (r.w, r.h);
-    let n = r.len();
+    let w = r.w;
 
     v1_surfaces(view, d, fb as f32, &r, wk);
-    v1_jitter(&r, d.jitter_px as f32, stage_seed(seed, 2), wk);
+    v1_jitter(
+        &r,
+        d.jitter_px as f32,
+        kinect_raw(d.wall_mm) as f32,
+        stage_seed(seed, 2),
+        wk,
+    );
     v1_noise(&r, d, seed, wk);
     let win = p.window_px.max(1) as usize | 1;
     v1_windows(&r, d, win, wk);
-    v1_grazing(&r, d, stage_seed(seed, 6), wk);
+    v1_grazing(&r, stage_seed(seed, 6), wk);
 
     // Stage 7: material blob dropout: seeds by material, each grown to a random connected blob of
     // lognormal size.
     let mut rng = FastRng::new(stage_seed(seed, 7));
+    let taps_j = &wk.taps_j;
     grow_blobs(
         &r,
-        &wk.owner_j,
-        &wk.mat_j,
+        |li| taps_j[li].surface().then(|| taps_j[li].mat),
         &p.blobs,
         d.dropout,
         &mut rng,
@@ -720,26 +776,26 @@ fn kinect_v1_in(
 
     // Stages 8-10: quantise on the table, range limit, background removal.
     let lut = openni_lut();
-    for y in 0..h {
+    for y in 0..r.h {
         let row = (y + r.y0) * iw + r.x0;
         let dst = &mut out.data[row..row + w];
         let li0 = y * w;
-        for (x, o) in dst.iter_mut().enumerate() {
-            let li = li0 + x;
-            if wk.owner_j[li] != SURFACE
-                || !valid(wk.k[li])
-                || wk.dropped[li]
-                || (wk.z_j[li] as f64) < d.z_min_mm
+        let (k, taps, dropped) = (
+            &wk.k[li0..li0 + w],
+            &taps_j[li0..li0 + w],
+            &wk.dropped[li0..li0 + w],
+        );
+        for x in 0..w {
+            if taps[x].bits & (TAP_SURFACE | TAP_NEAR) != TAP_SURFACE || !valid(k[x]) || dropped[x]
             {
                 continue;
             }
-            let q = round_i32(wk.k[li]);
+            let q = round_i32(k[x]);
             if (0..2048).contains(&q) {
-                *o = lut[q as usize];
+                dst[x] = lut[q as usize];
             }
         }
     }
-    debug_assert_eq!(n, wk.k.len());
     out
 }
 
@@ -756,52 +812,113 @@ fn v1_surfaces(view: &SceneView, d: &KinectV1Drawn, fb32: f32, r: &Region, wk: &
         view.k.cx as f32,
         view.k.cy as f32,
     );
-    refill(&mut wk.z, n, 0.0);
-    refill(&mut wk.owner, n, WALL);
-    refill(&mut wk.cos_t, n, 1.0);
-    refill(&mut wk.mat, n, Material::Other);
+    refill(&mut wk.taps, n, WALL_TAP);
     refill(&mut wk.kraw, n, INVALID);
-    refill(&mut wk.xp, w, 0.0);
+    wk.spans.clear();
+    let rows = &mut wk.rows;
+    rows.resize(w);
+    for x in 0..w {
+        rows.xf[x] = (x + r.x0) as f32;
+        rows.ray_x[x] = (rows.xf[x] - cx) / fx;
+    }
     let wall_z = d.wall_mm as f32;
     let wall_k = kinect_raw(d.wall_mm) as f32;
     let (doff, c) = (kinect::DOFF as f32, kinect::C as f32);
-    let ray_x: Vec<f32> = (0..w).map(|x| ((x + r.x0) as f32 - cx) / fx).collect();
+    let (a0, a1) = (
+        d.angle_start_deg.to_radians() as f32,
+        d.angle_end_deg.to_radians() as f32,
+    );
+    let cos_a0 = a0.cos();
+    let ramp = (a1 - a0).max(1e-3);
+    let th_max = 89f32.to_radians();
+    let z_min = d.z_min_mm;
+    let inv_z = t.inv_z();
     for y in 0..r.h {
         let gy = y + r.y0;
         let g0 = gy * iw + r.x0;
         let tri = &t.tri[g0..g0 + w];
+        let inv = &inv_z[g0..g0 + w];
         let li0 = y * w;
-        let z = &mut wk.z[li0..li0 + w];
-        // Depth and projector-side position, every pixel (vectorisable).
+        // Every row buffer sliced to the row's length, so the loops below vectorise.
+        let (xf, ray_x) = (&rows.xf[..w], &rows.ray_x[..w]);
+        let (z, xp, kz) = (&mut rows.z[..w], &mut rows.xp[..w], &mut rows.kz[..w]);
+        let (nx, ny, nz) = (&mut rows.nx[..w], &mut rows.ny[..w], &mut rows.nz[..w]);
+        let (cos, acos) = (&mut rows.cos[..w], &mut rows.acos[..w]);
+        let (g, pr) = (&mut rows.g[..w], &mut rows.pr[..w]);
+        // Depth, projector-side position and raw disparity, every pixel (vectorised).
         for x in 0..w {
-            let zi = if tri[x] == NO_TRIANGLE {
-                wall_z
-            } else {
-                t.depth_at(g0 + x)
-            };
+            let surf = tri[x] != NO_TRIANGLE;
+            // `RenderTarget::depth_at`.
+            let zs = if inv[x] > 0.0 { 1.0 / inv[x] } else { 0.0 };
+            let zi = if surf { zs } else { wall_z };
             z[x] = zi;
-            wk.xp[x] = (x + r.x0) as f32 - fb32 / zi;
+            xp[x] = xf[x] - fb32 / zi;
+            kz[x] = doff - c / zi;
         }
         // The shadow scan: a pixel is lit when nothing to its right projects left of it.
         let kraw = &mut wk.kraw[li0..li0 + w];
         let mut m = f32::INFINITY;
+        let (mut lo, mut hi) = (w, 0);
+        let mut any_surface = false;
         for x in (0..w).rev() {
-            let xp = wk.xp[x];
-            if xp < m {
-                m = xp;
-                kraw[x] = if tri[x] == NO_TRIANGLE {
-                    wall_k
-                } else {
-                    doff - c / z[x]
-                };
+            let wall = tri[x] == NO_TRIANGLE;
+            if xp[x] < m {
+                m = xp[x];
+                kraw[x] = if wall { wall_k } else { kz[x] };
+            }
+            if !wall || kraw[x] != wall_k {
+                lo = x;
+                hi = hi.max(x);
+            }
+            any_surface |= !wall;
+        }
+        wk.spans.push((lo, hi));
+        if !any_surface {
+            continue;
+        }
+        // Normals: neighbouring pixels mostly share a triangle, so one normal a run.
+        let mut last = NO_TRIANGLE;
+        let mut nrm = Vec3::ZERO;
+        for x in 0..w {
+            let ti = tri[x];
+            if ti != NO_TRIANGLE && ti != last {
+                last = ti;
+                nrm = triangle_normal(view.verts_cam, &view.triangles[ti as usize]);
+            }
+            (nx[x], ny[x], nz[x]) = (nrm.x, nrm.y, nrm.z);
+        }
+        // Incidence cosine, `(-n . ray / |ray|).clamp(0, 1)` as glam computes it (vectorised).
+        let ry = (gy as f32 - cy) / fy;
+        for x in 0..w {
+            let ray = Vec3::new(ray_x[x], ry, 1.0);
+            let n = Vec3::new(nx[x], ny[x], nz[x]);
+            cos[x] = (-n.dot(ray) / ray.length()).clamp(0.0, 1.0);
+        }
+        // The angle, where the noise term or the grazing ramp needs it (libm).
+        for x in 0..w {
+            if tri[x] != NO_TRIANGLE && (cos[x] <= 0.995 || cos[x] < cos_a0) {
+                acos[x] = cos[x].acos();
             }
         }
-        // Surface attributes.
-        let ry = (gy as f32 - cy) / fy;
-        // Neighbouring pixels mostly share a triangle: its normal and material are looked up once
-        // a run.
+        // Noise gain g = 1 + [NIL]'s grazing-angle term 1e-4 theta^2 / (pi/2 - theta)^2 (m,
+        // theta capped at 89 degrees, 0 below 5.7) / (sqrt(z) base(z)), and the grazing ramp
+        // (vectorised).
+        for x in 0..w {
+            let th = acos[x].min(th_max);
+            let q = std::f32::consts::FRAC_PI_2 - th;
+            let term = if cos[x] > 0.995 {
+                0.0
+            } else {
+                1e-4 * th * th / (q * q)
+            };
+            let zm = z[x] * 1e-3;
+            let base = 0.0012 + 0.0019 * (zm - 0.4) * (zm - 0.4);
+            g[x] = 1.0 + term / (zm.sqrt() * base);
+            pr[x] = ((acos[x] - a0) / ramp).clamp(0.0, 1.0);
+        }
+        let taps = &mut wk.taps[li0..li0 + w];
         let mut last = NO_TRIANGLE;
-        let (mut nrm, mut last_mat) = (Vec3::ZERO, Material::Other);
+        let mut mat = Material::Other;
         for x in 0..w {
             let ti = tri[x];
             if ti == NO_TRIANGLE {
@@ -809,90 +926,197 @@ fn v1_surfaces(view: &SceneView, d: &KinectV1Drawn, fb32: f32, r: &Region, wk: &
             }
             if ti != last {
                 last = ti;
-                nrm = triangle_normal(view.verts_cam, &view.triangles[ti as usize]);
-                last_mat = view.materials[ti as usize];
+                mat = view.materials[ti as usize];
             }
-            wk.mat[li0 + x] = last_mat;
-            let ray = Vec3::new(ray_x[x], ry, 1.0);
-            wk.cos_t[li0 + x] = (-nrm.dot(ray) / ray.length()).clamp(0.0, 1.0);
-            wk.owner[li0 + x] = SURFACE;
+            let mut bits = TAP_SURFACE;
+            if (z[x] as f64) < z_min {
+                bits |= TAP_NEAR;
+            }
+            let grazing = cos[x] < cos_a0;
+            if grazing {
+                bits |= TAP_GRAZING;
+            }
+            taps[x] = Tap {
+                g: g[x],
+                pr: if grazing { pr[x] } else { 0.0 },
+                bits,
+                mat,
+            };
+        }
+    }
+}
+
+/// Row buffers of [`v1_surfaces`].
+#[derive(Default)]
+struct RowWork {
+    xf: Vec<f32>,
+    ray_x: Vec<f32>,
+    z: Vec<f32>,
+    xp: Vec<f32>,
+    kz: Vec<f32>,
+    nx: Vec<f32>,
+    ny: Vec<f32>,
+    nz: Vec<f32>,
+    cos: Vec<f32>,
+    acos: Vec<f32>,
+    g: Vec<f32>,
+    pr: Vec<f32>,
+}
+
+impl RowWork {
+    fn resize(&mut self, w: usize) {
+        for v in [
+            &mut self.xf,
+            &mut self.ray_x,
+            &mut self.z,
+            &mut self.xp,
+            &mut self.kz,
+            &mut self.nx,
+            &mut self.ny,
+            &mut self.nz,
+            &mut self.cos,
+            &mut self.acos,
+            &mut self.g,
+            &mut self.pr,
+        ] {
+            refill(v, w, 0.0);
         }
     }
 }
 
 /// Stage 2: lateral jitter, nearest neighbour, or bilinear where all four taps agree within one
-/// raw step (never mixing depths across an edge). Owner, angle, material and depth follow the
-/// nearest tap.
+/// raw step (never mixing depths across an edge). The surface record follows the nearest tap.
 #[inline(never)]
-fn v1_jitter(r: &Region, js: f32, seed: u64, wk: &mut V1Work) {
+fn v1_jitter(r: &Region, js: f32, wall_k: f32, seed: u64, wk: &mut V1Work) {
     let (w, h, n) = (r.w, r.h, r.len());
     let mut rng = FastRng::new(seed);
-    refill(&mut wk.k, n, INVALID);
-    refill(&mut wk.owner_j, n, WALL);
-    refill(&mut wk.cos_j, n, 1.0);
-    refill(&mut wk.mat_j, n, Material::Other);
-    refill(&mut wk.z_j, n, 0.0);
+    refill(&mut wk.k, n, wall_k);
+    refill(&mut wk.taps_j, n, WALL_TAP);
     let (wmax, hmax) = ((w - 1) as f32, (h - 1) as f32);
-    let kraw = &wk.kraw[..n];
+    let (kraw, taps) = (&wk.kraw[..n], &wk.taps[..n]);
+    let (k, taps_j) = (&mut wk.k[..n], &mut wk.taps_j[..n]);
+    let j = &mut wk.jit;
+    j.resize(w);
     for y in 0..h {
-        for x in 0..w {
-            let sx = (x as f32 + rng.gauss() * js).clamp(0.0, wmax);
-            let sy = (y as f32 + rng.gauss() * js).clamp(0.0, hmax);
-            let (fx0, fy0) = (sx as usize, sy as usize);
+        // A pixel's taps lie within `jitter_span`'s reach of it. Where all of them are lit wall
+        // the result is the wall's k and record whatever the draws, so those pixels only
+        // advance the random stream.
+        let (lo, hi) = jitter_span(&wk.spans, y, h, w, js);
+        rng.skip(2 * lo as u64);
+        // The draws, in stream order: x offset, then y offset, pixel by pixel.
+        for x in lo..hi {
+            j.gx[x] = rng.gauss_sum();
+            j.gy[x] = rng.gauss_sum();
+        }
+        rng.skip(2 * (w - hi) as u64);
+        // Sample positions, clamped into the region, their cell and the nearest pixel
+        // (vectorised).
+        let yf = y as f32;
+        let (xf, gx, gy) = (&j.xf[..w], &j.gx[..w], &j.gy[..w]);
+        let (ax, ay) = (&mut j.ax[..w], &mut j.ay[..w]);
+        let (fx0s, fy0s) = (&mut j.fx0[..w], &mut j.fy0[..w]);
+        let (nxs, nys) = (&mut j.nx[..w], &mut j.ny[..w]);
+        for x in lo..hi {
+            let sx = (xf[x] + FastRng::gauss_of(gx[x]) * js).max(0.0).min(wmax);
+            let sy = (yf + FastRng::gauss_of(gy[x]) * js).max(0.0).min(hmax);
+            let (fx0, fy0) = (sx as i32, sy as i32);
+            ax[x] = sx - fx0 as f32;
+            ay[x] = sy - fy0 as f32;
+            fx0s[x] = fx0;
+            fy0s[x] = fy0;
+            nxs[x] = (sx + 0.5) as i32;
+            nys[x] = (sy + 0.5) as i32;
+        }
+        // Nearest neighbour, or bilinear where all four taps agree within one raw step (never
+        // mixing depths across an edge).
+        for x in lo..hi {
+            let (fx0, fy0) = (j.fx0[x] as usize, j.fy0[x] as usize);
             let (fx1, fy1) = ((fx0 + 1).min(w - 1), (fy0 + 1).min(h - 1));
-            let taps = [
+            let taps4 = [
                 kraw[fy0 * w + fx0],
                 kraw[fy0 * w + fx1],
                 kraw[fy1 * w + fx0],
                 kraw[fy1 * w + fx1],
             ];
-            let lo = taps[0].min(taps[1]).min(taps[2].min(taps[3]));
-            let hi = taps[0].max(taps[1]).max(taps[2].max(taps[3]));
+            let lo = taps4[0].min(taps4[1]).min(taps4[2].min(taps4[3]));
+            let hi = taps4[0].max(taps4[1]).max(taps4[2].max(taps4[3]));
             let li = y * w + x;
-            let ni = (sy + 0.5) as usize * w + (sx + 0.5) as usize;
-            wk.k[li] = if lo > INVALID && hi - lo <= 1.0 {
-                let (ax, ay) = (sx - fx0 as f32, sy - fy0 as f32);
-                let top = taps[0] + (taps[1] - taps[0]) * ax;
-                let bot = taps[2] + (taps[3] - taps[2]) * ax;
+            let ni = j.ny[x] as usize * w + j.nx[x] as usize;
+            k[li] = if lo > INVALID && hi - lo <= 1.0 {
+                let (ax, ay) = (j.ax[x], j.ay[x]);
+                let top = taps4[0] + (taps4[1] - taps4[0]) * ax;
+                let bot = taps4[2] + (taps4[3] - taps4[2]) * ax;
                 top + (bot - top) * ay
             } else {
                 kraw[ni]
             };
-            wk.owner_j[li] = wk.owner[ni];
-            wk.cos_j[li] = wk.cos_t[ni];
-            wk.mat_j[li] = wk.mat[ni];
-            wk.z_j[li] = wk.z[ni];
+            taps_j[li] = taps[ni];
         }
     }
 }
 
-/// Stage 4: correlated disparity noise with the [NIL] angle term, g = sigma(z, theta) / sigma(z, 0).
+/// Row buffers of [`v1_jitter`].
+#[derive(Default)]
+struct JitterWork {
+    xf: Vec<f32>,
+    gx: Vec<u32>,
+    gy: Vec<u32>,
+    ax: Vec<f32>,
+    ay: Vec<f32>,
+    fx0: Vec<i32>,
+    fy0: Vec<i32>,
+    nx: Vec<i32>,
+    ny: Vec<i32>,
+}
+
+impl JitterWork {
+    fn resize(&mut self, w: usize) {
+        self.xf.clear();
+        self.xf.extend((0..w).map(|x| x as f32));
+        for v in [&mut self.gx, &mut self.gy] {
+            refill(v, w, 0);
+        }
+        for v in [&mut self.ax, &mut self.ay] {
+            refill(v, w, 0.0);
+        }
+        for v in [&mut self.fx0, &mut self.fy0, &mut self.nx, &mut self.ny] {
+            refill(v, w, 0);
+        }
+    }
+}
+
+/// The pixels `lo..hi` of row `y` whose jitter taps can reach a pixel that is not lit wall:
+/// the row spans of rows `y - reach..=y + reach` grown by `reach`, the farthest a tap lies from
+/// its pixel (jitter `js` px, draws within +-2 sqrt(3) sigma, plus the bilinear neighbour).
+fn jitter_span(spans: &[(usize, usize)], y: usize, h: usize, w: usize, js: f32) -> (usize, usize) {
+    let reach = (js.abs() * 3.47).ceil() as usize + 1;
+    let (mut lo, mut hi) = (w, 0);
+    for &(a, b) in &spans[y.saturating_sub(reach)..(y + reach + 1).min(h)] {
+        if a <= b {
+            lo = lo.min(a);
+            hi = hi.max(b);
+        }
+    }
+    if lo > hi {
+        return (0, 0);
+    }
+    (lo.saturating_sub(reach), (hi + reach + 1).min(w))
+}
+
+/// Stage 4: correlated disparity noise with the [NIL] angle term (the gain g of each tap).
 #[inline(never)]
 fn v1_noise(r: &Region, d: &KinectV1Drawn, seed: u64, wk: &mut V1Work) {
     let w = r.w;
     let nk = d.noise_k as f32;
     let V1Work {
-        k,
-        owner_j,
-        cos_j,
-        z_j,
-        noise,
-        ..
+        k, taps_j, noise, ..
     } = wk;
     noise.rows(r, d.noise_corr_px as f32, stage_seed(seed, 4), |y, row| {
         let li0 = y * w;
-        for (x, &nv) in row.iter().enumerate() {
-            let li = li0 + x;
-            if k[li] == INVALID {
-                continue;
-            }
-            let mut g = 1.0;
-            if owner_j[li] == SURFACE {
-                let zm = z_j[li] * 1e-3;
-                let base = 0.0012 + 0.0019 * (zm - 0.4) * (zm - 0.4);
-                g += angle_noise_term(cos_j[li]) / (zm.sqrt() * base);
-            }
-            k[li] += nk * g * nv;
+        let (k, taps) = (&mut k[li0..li0 + w], &taps_j[li0..li0 + w]);
+        // -inf (invalid) plus a finite value stays -inf: no test needed.
+        for x in 0..w {
+            k[x] += nk * taps[x].g * row[x];
         }
     });
 }
@@ -907,80 +1131,106 @@ fn v1_noise(r: &Region, d: &KinectV1Drawn, seed: u64, wk: &mut V1Work) {
 #[inline(never)]
 fn v1_windows(r: &Region, d: &KinectV1Drawn, win: usize, wk: &mut V1Work) {
     let (w, h, n) = (r.w, r.h, r.len());
+    let half = win / 2;
     let k = &wk.k[..n];
-    // Summed-area table of invalid pixels.
-    refill(&mut wk.sat, (w + 1) * (h + 1), 0);
-    for y in 0..h {
-        let mut row = 0u32;
-        for x in 0..w {
-            row += !valid(k[y * w + x]) as u32;
-            wk.sat[(y + 1) * (w + 1) + x + 1] = wk.sat[y * (w + 1) + x + 1] + row;
-        }
-    }
-    // The near side of a step: a valid neighbour farther by more than `STEP_K`; negated, so the
-    // window maximum below finds the nearest edge (smallest k).
+    // The near side of a step: a valid pixel with a neighbour farther by more than `STEP_K`
+    // (an invalid neighbour is -inf, never farther; subtraction is monotonic, so the farthest
+    // neighbour decides). Negated, so the window maximum below finds the nearest edge (smallest
+    // k).
     refill(&mut wk.near_edge, n, INVALID);
+    refill(&mut wk.invalid_row, w, INVALID);
     for y in 0..h {
-        for x in 0..w {
-            let li = y * w + x;
-            let kv = k[li];
-            if kv == INVALID {
-                continue;
+        let row = &k[y * w..(y + 1) * w];
+        let up = if y > 0 {
+            &k[(y - 1) * w..y * w]
+        } else {
+            &wk.invalid_row[..]
+        };
+        let down = if y + 1 < h {
+            &k[(y + 1) * w..(y + 2) * w]
+        } else {
+            &wk.invalid_row[..]
+        };
+        let ne = &mut wk.near_edge[y * w..(y + 1) * w];
+        let edge = |kv: f32, far: f32| {
+            if kv != INVALID && far - kv > STEP_K {
+                -kv
+            } else {
+                INVALID
             }
-            let farther = |j: usize| k[j] > INVALID && k[j] - kv > STEP_K;
-            let step = (x > 0 && farther(li - 1))
-                || (x + 1 < w && farther(li + 1))
-                || (y > 0 && farther(li - w))
-                || (y + 1 < h && farther(li + w));
-            if step {
-                wk.near_edge[li] = -kv;
-            }
+        };
+        if w == 1 {
+            ne[0] = edge(row[0], up[0].max(down[0]));
+            continue;
+        }
+        ne[0] = edge(row[0], row[1].max(up[0]).max(down[0]));
+        ne[w - 1] = edge(row[w - 1], row[w - 2].max(up[w - 1]).max(down[w - 1]));
+        for x in 1..w - 1 {
+            ne[x] = edge(row[x], row[x - 1].max(row[x + 1]).max(up[x]).max(down[x]));
         }
     }
     // Minus the smallest near-edge k within reach on the right (-inf where there is none).
     window_max_right_into(r, &wk.near_edge, win, &mut wk.win_tmp, &mut wk.neg_kmin);
+    // Invalid pixels per window: row counts from prefix sums, then a running sum of the rows.
+    refill(&mut wk.hcount, n, 0);
+    refill(&mut wk.row_inv, w + 1, 0);
+    for y in 0..h {
+        let row = &k[y * w..(y + 1) * w];
+        for x in 0..w {
+            wk.row_inv[x + 1] = wk.row_inv[x] + !valid(row[x]) as u32;
+        }
+        let hc = &mut wk.hcount[y * w..(y + 1) * w];
+        for (x, c) in hc.iter_mut().enumerate() {
+            let (xa, xb) = (x.saturating_sub(half), (x + half + 1).min(w));
+            *c = wk.row_inv[xb] - wk.row_inv[xa];
+        }
+    }
     let (share_lim, spread_lim) = (d.window_invalid_share as f32, d.window_spread_k as f32);
     refill(&mut wk.dropped, n, false);
-    let half = win / 2;
+    refill(&mut wk.col_inv, w, 0);
     let area = (win * win) as f32;
-    let sat = &wk.sat;
+    let (mut ya, mut yb) = (0, 0);
     for y in 0..h {
-        let (ya, yb) = (y.saturating_sub(half), (y + half + 1).min(h));
+        let (na, nb) = (y.saturating_sub(half), (y + half + 1).min(h));
+        for yy in yb..nb {
+            for (c, v) in wk.col_inv.iter_mut().zip(&wk.hcount[yy * w..(yy + 1) * w]) {
+                *c += v;
+            }
+        }
+        for yy in ya..na {
+            for (c, v) in wk.col_inv.iter_mut().zip(&wk.hcount[yy * w..(yy + 1) * w]) {
+                *c -= v;
+            }
+        }
+        (ya, yb) = (na, nb);
+        let rows = (yb - ya) as f32;
+        let li0 = y * w;
+        let (kr, nk, dr) = (
+            &k[li0..li0 + w],
+            &wk.neg_kmin[li0..li0 + w],
+            &mut wk.dropped[li0..li0 + w],
+        );
         for x in 0..w {
-            let li = y * w + x;
-            if !valid(k[li]) {
-                continue;
-            }
             let (xa, xb) = (x.saturating_sub(half), (x + half + 1).min(w));
-            let inside = sat[yb * (w + 1) + xb] + sat[ya * (w + 1) + xa]
-                - sat[ya * (w + 1) + xb]
-                - sat[yb * (w + 1) + xa];
-            let counted = ((yb - ya) * (xb - xa)) as f32;
-            let share = (inside as f32 + (area - counted)) / area;
-            if share > share_lim || k[li] + wk.neg_kmin[li] > spread_lim {
-                wk.dropped[li] = true;
-            }
+            let counted = rows * (xb - xa) as f32;
+            let share = (wk.col_inv[x] as f32 + (area - counted)) / area;
+            dr[x] = valid(kr[x]) & ((share > share_lim) | (kr[x] + nk[x] > spread_lim));
         }
     }
 }
 
 /// Stage 6: grazing-angle dropout (a ramp in the incidence angle), seeds dilated by one pixel.
 #[inline(never)]
-fn v1_grazing(r: &Region, d: &KinectV1Drawn, seed: u64, wk: &mut V1Work) {
+fn v1_grazing(r: &Region, seed: u64, wk: &mut V1Work) {
     let (w, h, n) = (r.w, r.h, r.len());
     let mut rng = FastRng::new(seed);
-    let (a0, a1) = (
-        d.angle_start_deg.to_radians() as f32,
-        d.angle_end_deg.to_radians() as f32,
-    );
-    let cos_a0 = a0.cos();
     wk.seeds.clear();
     for li in 0..n {
-        if wk.owner_j[li] != SURFACE || !valid(wk.k[li]) || wk.cos_j[li] >= cos_a0 {
+        let t = &wk.taps_j[li];
+        if t.bits & (TAP_SURFACE | TAP_GRAZING) != TAP_SURFACE | TAP_GRAZING || !valid(wk.k[li]) {
             continue;
         }
-        let pr = ((wk.cos_j[li].acos() - a0) / (a1 - a0).max(1e-3)).clamp(0.0, 1.0);
-        if rng.uniform() < pr {
+        if rng.uniform() < t.pr {
             wk.seeds.push(li);
         }
     }
@@ -1170,8 +1420,7 @@ fn kinect_v2(view: &SceneView, p: &KinectV2, d: &KinectV2Drawn, seed: u64) -> De
     let mut rng = FastRng::new(stage_seed(seed, 17));
     grow_blobs(
         &r,
-        &owner,
-        &mat,
+        |li| (owner[li] == SURFACE).then(|| mat[li]),
         &p.blobs,
         d.dropout,
         &mut rng,
@@ -1236,8 +1485,7 @@ fn box_mean(r: &Region, z: &[f32], owner: &[u8], win: usize) -> Vec<f32> {
 /// eye, hair, glasses) at each surface pixel, grown to a random connected blob of lognormal size.
 fn grow_blobs(
     r: &Region,
-    owner: &[u8],
-    mat: &[Material],
+    surface_mat: impl Fn(usize) -> Option<Material>,
     p: &BlobDropout,
     dropout: [f64; 4],
     rng: &mut FastRng,
@@ -1247,10 +1495,10 @@ fn grow_blobs(
     let n = r.len();
     let thresholds = dropout.map(|v| v as f32);
     for li in 0..n {
-        if owner[li] != SURFACE {
+        let Some(m) = surface_mat(li) else {
             continue;
-        }
-        let pm = match mat[li] {
+        };
+        let pm = match m {
             Material::Skin | Material::Cloth | Material::Other => thresholds[0],
             Material::Eye => thresholds[1],
             Material::Hair => thresholds[2],
@@ -1289,18 +1537,6 @@ fn grow_blobs(
             }
         }
     }
-}
-
-/// The [NIL] grazing-angle term 1e-4 theta^2 / (pi/2 - theta)^2 (m, before the 1/sqrt(z)),
-/// from the incidence cosine, capped at 89 degrees.
-#[inline]
-fn angle_noise_term(cos_t: f32) -> f32 {
-    if cos_t > 0.995 {
-        return 0.0;
-    }
-    let th = cos_t.acos().min(89f32.to_radians());
-    let q = std::f32::consts::FRAC_PI_2 - th;
-    1e-4 * th * th / (q * q)
 }
 
 /// Buffers of [`NoiseWork::rows`], reused from frame to frame.
