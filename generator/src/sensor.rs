@@ -631,6 +631,12 @@ const WALL_TAP: Tap = Tap {
     mat: Material::Other,
 };
 
+impl Default for Tap {
+    fn default() -> Self {
+        WALL_TAP
+    }
+}
+
 impl Tap {
     #[inline]
     fn surface(&self) -> bool {
@@ -654,14 +660,16 @@ struct V1Work {
     k: Vec<f32>,
     taps_j: Vec<Tap>,
     noise: NoiseWork,
-    /// Stage 5: per-row prefix counts, the window's column counts and the near edges.
-    row_inv: Vec<u32>,
+    /// Stage 5: the window count of each pixel of a row, the window rows' column counts (zero
+    /// padded), invalid flags, the window's width at each column, and the near edges (a row of
+    /// flags, and the list).
+    win_count: Vec<u32>,
     col_inv: Vec<u32>,
-    hcount: Vec<u32>,
-    near_edge: Vec<f32>,
+    inv_flag: Vec<u8>,
+    col_span: Vec<f32>,
+    edge_row: Vec<bool>,
+    edges: Vec<u32>,
     invalid_row: Vec<f32>,
-    win_tmp: Vec<f32>,
-    neg_kmin: Vec<f32>,
     dropped: Vec<bool>,
     seeds: Vec<usize>,
     stack: Vec<usize>,
@@ -669,6 +677,13 @@ struct V1Work {
 
 thread_local! {
     static V1_WORK: std::cell::RefCell<V1Work> = std::cell::RefCell::default();
+}
+
+/// `v` at length `n`, keeping its allocation and (stale) contents: for buffers a stage
+/// overwrites whole.
+#[inline]
+fn sized<T: Clone + Default>(v: &mut Vec<T>, n: usize) {
+    v.resize(n, T::default());
 }
 
 /// `v` cleared and refilled with `n` copies of `x`, keeping its allocation.
@@ -812,8 +827,8 @@ fn v1_surfaces(view: &SceneView, d: &KinectV1Drawn, fb32: f32, r: &Region, wk: &
         view.k.cx as f32,
         view.k.cy as f32,
     );
-    refill(&mut wk.taps, n, WALL_TAP);
-    refill(&mut wk.kraw, n, INVALID);
+    sized(&mut wk.taps, n);
+    sized(&mut wk.kraw, n);
     wk.spans.clear();
     let rows = &mut wk.rows;
     rows.resize(w);
@@ -865,6 +880,8 @@ fn v1_surfaces(view: &SceneView, d: &KinectV1Drawn, fb32: f32, r: &Region, wk: &
             if xp[x] < m {
                 m = xp[x];
                 kraw[x] = if wall { wall_k } else { kz[x] };
+            } else {
+                kraw[x] = INVALID;
             }
             if !wall || kraw[x] != wall_k {
                 lo = x;
@@ -874,6 +891,7 @@ fn v1_surfaces(view: &SceneView, d: &KinectV1Drawn, fb32: f32, r: &Region, wk: &
         }
         wk.spans.push((lo, hi));
         if !any_surface {
+            wk.taps[li0..li0 + w].fill(WALL_TAP);
             continue;
         }
         // Normals: neighbouring pixels mostly share a triangle, so one normal a run.
@@ -922,6 +940,7 @@ fn v1_surfaces(view: &SceneView, d: &KinectV1Drawn, fb32: f32, r: &Region, wk: &
         for x in 0..w {
             let ti = tri[x];
             if ti == NO_TRIANGLE {
+                taps[x] = WALL_TAP;
                 continue;
             }
             if ti != last {
@@ -990,8 +1009,8 @@ impl RowWork {
 fn v1_jitter(r: &Region, js: f32, wall_k: f32, seed: u64, wk: &mut V1Work) {
     let (w, h, n) = (r.w, r.h, r.len());
     let mut rng = FastRng::new(seed);
-    refill(&mut wk.k, n, wall_k);
-    refill(&mut wk.taps_j, n, WALL_TAP);
+    sized(&mut wk.k, n);
+    sized(&mut wk.taps_j, n);
     let (wmax, hmax) = ((w - 1) as f32, (h - 1) as f32);
     let (kraw, taps) = (&wk.kraw[..n], &wk.taps[..n]);
     let (k, taps_j) = (&mut wk.k[..n], &mut wk.taps_j[..n]);
@@ -1002,6 +1021,11 @@ fn v1_jitter(r: &Region, js: f32, wall_k: f32, seed: u64, wk: &mut V1Work) {
         // the result is the wall's k and record whatever the draws, so those pixels only
         // advance the random stream.
         let (lo, hi) = jitter_span(&wk.spans, y, h, w, js);
+        let row = y * w..(y + 1) * w;
+        for part in [row.start..row.start + lo, row.start + hi..row.end] {
+            k[part.clone()].fill(wall_k);
+            taps_j[part].fill(WALL_TAP);
+        }
         rng.skip(2 * lo as u64);
         // The draws, in stream order: x offset, then y offset, pixel by pixel.
         for x in lo..hi {
@@ -1135,10 +1159,10 @@ fn v1_windows(r: &Region, d: &KinectV1Drawn, win: usize, wk: &mut V1Work) {
     let k = &wk.k[..n];
     // The near side of a step: a valid pixel with a neighbour farther by more than `STEP_K`
     // (an invalid neighbour is -inf, never farther; subtraction is monotonic, so the farthest
-    // neighbour decides). Negated, so the window maximum below finds the nearest edge (smallest
-    // k).
-    refill(&mut wk.near_edge, n, INVALID);
+    // neighbour decides). Steps are few (silhouettes and occlusions): listed, not imaged.
     refill(&mut wk.invalid_row, w, INVALID);
+    sized(&mut wk.edge_row, w);
+    wk.edges.clear();
     for y in 0..h {
         let row = &k[y * w..(y + 1) * w];
         let up = if y > 0 {
@@ -1151,70 +1175,85 @@ fn v1_windows(r: &Region, d: &KinectV1Drawn, win: usize, wk: &mut V1Work) {
         } else {
             &wk.invalid_row[..]
         };
-        let ne = &mut wk.near_edge[y * w..(y + 1) * w];
-        let edge = |kv: f32, far: f32| {
-            if kv != INVALID && far - kv > STEP_K {
-                -kv
-            } else {
-                INVALID
-            }
-        };
+        let ne = &mut wk.edge_row[..w];
+        let edge = |kv: f32, far: f32| kv != INVALID && far - kv > STEP_K;
         if w == 1 {
             ne[0] = edge(row[0], up[0].max(down[0]));
-            continue;
+        } else {
+            ne[0] = edge(row[0], row[1].max(up[0]).max(down[0]));
+            ne[w - 1] = edge(row[w - 1], row[w - 2].max(up[w - 1]).max(down[w - 1]));
+            for x in 1..w - 1 {
+                ne[x] = edge(row[x], row[x - 1].max(row[x + 1]).max(up[x]).max(down[x]));
+            }
         }
-        ne[0] = edge(row[0], row[1].max(up[0]).max(down[0]));
-        ne[w - 1] = edge(row[w - 1], row[w - 2].max(up[w - 1]).max(down[w - 1]));
-        for x in 1..w - 1 {
-            ne[x] = edge(row[x], row[x - 1].max(row[x + 1]).max(up[x]).max(down[x]));
+        for (x, &e) in ne.iter().enumerate() {
+            if e {
+                wk.edges.push((y * w + x) as u32);
+            }
         }
     }
-    // Minus the smallest near-edge k within reach on the right (-inf where there is none).
-    window_max_right_into(r, &wk.near_edge, win, &mut wk.win_tmp, &mut wk.neg_kmin);
-    // Invalid pixels per window: row counts from prefix sums, then a running sum of the rows.
-    refill(&mut wk.hcount, n, 0);
-    refill(&mut wk.row_inv, w + 1, 0);
-    for y in 0..h {
-        let row = &k[y * w..(y + 1) * w];
-        for x in 0..w {
-            wk.row_inv[x + 1] = wk.row_inv[x] + !valid(row[x]) as u32;
-        }
-        let hc = &mut wk.hcount[y * w..(y + 1) * w];
-        for (x, c) in hc.iter_mut().enumerate() {
-            let (xa, xb) = (x.saturating_sub(half), (x + half + 1).min(w));
-            *c = wk.row_inv[xb] - wk.row_inv[xa];
-        }
+    // Invalid pixels per window: a running sum down the columns of the window's rows, then a
+    // sum across the window of the column counts (zero-padded: the image edge is counted below
+    // as invalid, as the window's part outside the region).
+    sized(&mut wk.inv_flag, n);
+    for (c, &kv) in wk.inv_flag.iter_mut().zip(k) {
+        *c = !valid(kv) as u8;
     }
     let (share_lim, spread_lim) = (d.window_invalid_share as f32, d.window_spread_k as f32);
-    refill(&mut wk.dropped, n, false);
-    refill(&mut wk.col_inv, w, 0);
+    sized(&mut wk.dropped, n);
+    refill(&mut wk.col_inv, w + 2 * half, 0);
+    refill(&mut wk.win_count, w, 0);
+    refill(&mut wk.col_span, w, 0.0);
+    for (x, c) in wk.col_span.iter_mut().enumerate() {
+        *c = ((x + half + 1).min(w) - x.saturating_sub(half)) as f32;
+    }
     let area = (win * win) as f32;
     let (mut ya, mut yb) = (0, 0);
     for y in 0..h {
         let (na, nb) = (y.saturating_sub(half), (y + half + 1).min(h));
+        let cols = &mut wk.col_inv[half..half + w];
         for yy in yb..nb {
-            for (c, v) in wk.col_inv.iter_mut().zip(&wk.hcount[yy * w..(yy + 1) * w]) {
-                *c += v;
+            for (c, v) in cols.iter_mut().zip(&wk.inv_flag[yy * w..(yy + 1) * w]) {
+                *c += *v as u32;
             }
         }
         for yy in ya..na {
-            for (c, v) in wk.col_inv.iter_mut().zip(&wk.hcount[yy * w..(yy + 1) * w]) {
-                *c -= v;
+            for (c, v) in cols.iter_mut().zip(&wk.inv_flag[yy * w..(yy + 1) * w]) {
+                *c -= *v as u32;
             }
         }
         (ya, yb) = (na, nb);
+        let count = &mut wk.win_count[..w];
+        count.copy_from_slice(&wk.col_inv[..w]);
+        for j in 1..win {
+            for (c, v) in count.iter_mut().zip(&wk.col_inv[j..j + w]) {
+                *c += v;
+            }
+        }
         let rows = (yb - ya) as f32;
         let li0 = y * w;
-        let (kr, nk, dr) = (
-            &k[li0..li0 + w],
-            &wk.neg_kmin[li0..li0 + w],
-            &mut wk.dropped[li0..li0 + w],
-        );
+        let (kr, dr) = (&k[li0..li0 + w], &mut wk.dropped[li0..li0 + w]);
+        let span = &wk.col_span[..w];
         for x in 0..w {
-            let (xa, xb) = (x.saturating_sub(half), (x + half + 1).min(w));
-            let counted = rows * (xb - xa) as f32;
-            let share = (wk.col_inv[x] as f32 + (area - counted)) / area;
-            dr[x] = valid(kr[x]) & ((share > share_lim) | (kr[x] + nk[x] > spread_lim));
+            let counted = rows * span[x];
+            let share = (count[x] as f32 + (area - counted)) / area;
+            dr[x] = valid(kr[x]) & (share > share_lim);
+        }
+    }
+    // The far side: a valid pixel whose window reaches a near edge on its right (up to
+    // `win / 2` px right, `win / 2` rows up or down) nearer by more than the spread limit. The
+    // sum is monotonic, so testing each edge is testing the nearest.
+    for &e in &wk.edges {
+        let e = e as usize;
+        let (xe, ye, ke) = (e % w, e / w, k[e]);
+        for yy in ye.saturating_sub(half)..(ye + half + 1).min(h) {
+            let row = yy * w;
+            for x in xe.saturating_sub(half)..xe {
+                let kv = k[row + x];
+                if valid(kv) && kv + -ke > spread_lim {
+                    wk.dropped[row + x] = true;
+                }
+            }
         }
     }
 }
@@ -1615,38 +1654,4 @@ fn correlated_noise(r: &Region, sigma: f32, seed: u64) -> Vec<f32> {
     let mut out = Vec::with_capacity(r.len());
     NoiseWork::default().rows(r, sigma, seed, |_, row| out.extend_from_slice(row));
     out
-}
-
-/// Maximum over the pixels up to `win / 2` to the right (x+1..=x+win/2) and `win / 2` rows up
-/// and down: the near edges a far pixel's correlation window reaches on its right. Into `out`,
-/// with `tmp` as scratch.
-fn window_max_right_into(
-    r: &Region,
-    v: &[f32],
-    win: usize,
-    tmp: &mut Vec<f32>,
-    out: &mut Vec<f32>,
-) {
-    let (w, h) = (r.w, r.h);
-    let half = win / 2;
-    // Row maxima over x+1..=x+half (past the row end: nothing).
-    refill(tmp, w * (h + 2 * half), INVALID);
-    for y in 0..h {
-        let src = &v[y * w..(y + 1) * w];
-        let dst = &mut tmp[(y + half) * w..(y + half + 1) * w];
-        for j in 1..=half.min(w) {
-            for (o, s) in dst[..w - j].iter_mut().zip(&src[j..]) {
-                *o = o.max(*s);
-            }
-        }
-    }
-    refill(out, w * h, INVALID);
-    for y in 0..h {
-        let dst = &mut out[y * w..(y + 1) * w];
-        for j in 0..win {
-            for (o, s) in dst.iter_mut().zip(&tmp[(y + j) * w..(y + j + 1) * w]) {
-                *o = o.max(*s);
-            }
-        }
-    }
 }
