@@ -56,9 +56,10 @@ impl DepthImage {
             PngSpeed::Default => enc.set_compression(png::Compression::Default),
         }
         let mut w = enc.write_header()?;
-        let mut bytes = Vec::with_capacity(self.data.len() * 2);
-        for d in &self.data {
-            bytes.extend_from_slice(&d.to_be_bytes());
+        // Big-endian samples (a vectorised byte swap).
+        let mut bytes = vec![0u8; self.data.len() * 2];
+        for (b, d) in bytes.chunks_exact_mut(2).zip(&self.data) {
+            b.copy_from_slice(&d.to_be_bytes());
         }
         w.write_image_data(&bytes)?;
         w.finish()

@@ -28,6 +28,27 @@ impl Stage {
     }
 }
 
+/// One figure: wall-clock throughput, and the CPU time the process spent a frame (all threads
+/// together), which a shared machine inflates far less than the wall clock.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Measurement {
+    pub frames_per_s: f64,
+    /// Process CPU time (user + system) a frame, ms; `None` where `/proc/self/stat` is missing.
+    pub cpu_ms_per_frame: Option<f64>,
+}
+
+/// CPU time (user + system) of this process so far, seconds, from `/proc/self/stat` (Linux;
+/// 1/100 s resolution).
+pub fn process_cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the command name (which may hold spaces) in parentheses: utime is the 14th
+    // field of the line, stime the 15th, in clock ticks (USER_HZ = 100 on Linux).
+    let rest = &stat[stat.rfind(')')? + 1..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: u64 = f.get(11)?.parse::<u64>().ok()? + f.get(12)?.parse::<u64>().ok()?;
+    Some(ticks as f64 / 100.0)
+}
+
 /// Frames per second of `frames` frames of `cfg` at `stage` on `threads` threads.
 pub fn measure(
     cfg: &GenConfig,
@@ -36,6 +57,17 @@ pub fn measure(
     frames: u64,
     threads: usize,
 ) -> f64 {
+    measure_cpu(cfg, source, stage, frames, threads).frames_per_s
+}
+
+/// [`measure`], with the CPU time a frame.
+pub fn measure_cpu(
+    cfg: &GenConfig,
+    source: &HeadSource,
+    stage: Stage,
+    frames: u64,
+    threads: usize,
+) -> Measurement {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
@@ -51,6 +83,7 @@ pub fn measure(
                 r.rasterize(cfg, source, s);
             },
         );
+        let cpu0 = process_cpu_seconds();
         let t = Instant::now();
         let sink: usize = specs
             .par_iter()
@@ -71,7 +104,12 @@ pub fn measure(
             )
             .sum();
         std::hint::black_box(sink);
-        frames as f64 / t.elapsed().as_secs_f64()
+        let secs = t.elapsed().as_secs_f64();
+        let cpu = process_cpu_seconds().zip(cpu0).map(|(b, a)| b - a);
+        Measurement {
+            frames_per_s: frames as f64 / secs,
+            cpu_ms_per_frame: cpu.map(|c| 1000.0 * c / frames as f64),
+        }
     })
 }
 

@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 use headgen::background::Look;
-use headgen::bench::{Stage, measure};
+use headgen::bench::{Measurement, Stage, measure_cpu};
 use headgen::config::GenConfig;
 use headgen::head::{ExpressionSampling, HeadSource};
 use headgen::layout::{self, Layout};
@@ -412,21 +412,26 @@ fn bench(b: BenchArgs) -> Result<()> {
     );
     let gpu = open_gpu(&b.renderer)?;
     print_adapter(&gpu);
+    // ms/frame is wall time per frame per thread; cpu ms/frame is the process's CPU time per
+    // frame (all threads), which other jobs on a shared machine inflate much less.
     println!(
-        "{:<20} {:>8} {:>8} {:>12} {:>12}",
-        "stage", "renderer", "threads", "frames/s", "ms/frame"
+        "{:<20} {:>8} {:>8} {:>12} {:>12} {:>14}",
+        "stage", "renderer", "threads", "frames/s", "ms/frame", "cpu ms/frame"
     );
     for stage in [Stage::Render, Stage::RenderSensor, Stage::RenderSensorPng] {
         for &r in &b.renderer {
             for &t in &b.threads {
-                let fps = measure_with(&gpu, r, &cfg, &source, stage, b.frames, t)?;
+                let m = measure_with(&gpu, r, &cfg, &source, stage, b.frames, t)?;
+                let fps = m.frames_per_s;
                 println!(
-                    "{:<20} {:>8} {:>8} {:>12.0} {:>12.3}",
+                    "{:<20} {:>8} {:>8} {:>12.0} {:>12.3} {:>14}",
                     stage.name(),
                     r.name(),
                     t,
                     fps,
-                    1000.0 * t as f64 / fps
+                    1000.0 * t as f64 / fps,
+                    m.cpu_ms_per_frame
+                        .map_or("-".to_string(), |c| format!("{c:.3}"))
                 );
             }
         }
@@ -447,7 +452,8 @@ fn bench(b: BenchArgs) -> Result<()> {
                 let mut c = scene_cfg.clone();
                 c.intrinsics = cfg.intrinsics.scaled(scale);
                 for &r in &b.renderer {
-                    let fps = measure_with(&gpu, r, &c, &src, Stage::Render, b.frames, 1)?;
+                    let fps =
+                        measure_with(&gpu, r, &c, &src, Stage::Render, b.frames, 1)?.frames_per_s;
                     println!(
                         "{:>10} {:>12} {:>8} {:>12.0} {:>12.3}",
                         src.triangles.len(),
@@ -518,13 +524,14 @@ fn measure_with(
     stage: Stage,
     frames: u64,
     threads: usize,
-) -> Result<f64> {
+) -> Result<Measurement> {
     match (r, gpu) {
-        (RendererArg::Cpu, _) => Ok(measure(cfg, source, stage, frames, threads)),
+        (RendererArg::Cpu, _) => Ok(measure_cpu(cfg, source, stage, frames, threads)),
         #[cfg(feature = "wgpu")]
-        (RendererArg::Wgpu, Some(ctx)) => Ok(headgen::bench::measure_wgpu(
-            ctx, cfg, source, stage, frames, threads,
-        )?),
+        (RendererArg::Wgpu, Some(ctx)) => Ok(Measurement {
+            frames_per_s: headgen::bench::measure_wgpu(ctx, cfg, source, stage, frames, threads)?,
+            cpu_ms_per_frame: None,
+        }),
         (RendererArg::Wgpu, _) => bail!("--renderer wgpu: no GPU opened"),
     }
 }

@@ -154,11 +154,7 @@ pub fn rasterize(
         let iz = 1.0 / p.z;
         let u = (fx * p.x * iz + cx).clamp(-limit, limit);
         let v = (fy * p.y * iz + cy).clamp(-limit, limit);
-        (
-            (u * SUB as f32).round() as i64,
-            (v * SUB as f32).round() as i64,
-            iz,
-        )
+        (round_i64(u * SUB as f32), round_i64(v * SUB as f32), iz)
     }));
     let (w, h) = (target.width as i64, target.height as i64);
     let mut stats = RasterStats::default();
@@ -214,15 +210,15 @@ pub fn rasterize(
         let mut hit = false;
         for y in min_y..=max_y {
             let (mut w0, mut w1, mut w2) = (r_bc, r_ca, r_ab);
-            let row = (y * w) as usize;
-            for x in min_x..=max_x {
+            let span = (y * w + min_x) as usize..=(y * w + max_x) as usize;
+            let (zrow, trow) = (&mut target.inv_z[span.clone()], &mut target.tri[span]);
+            for (zp, tp) in zrow.iter_mut().zip(trow.iter_mut()) {
                 if (w0 | w1 | w2) >= 0 {
                     // The bias only decides ownership of exact-edge pixels: undo it for depth.
                     let iz = w0 as f32 * za + w1 as f32 * zb + w2 as f32 * zc;
-                    let i = row + x as usize;
-                    if iz > target.inv_z[i] {
-                        target.inv_z[i] = iz;
-                        target.tri[i] = t as u32;
+                    if iz > *zp {
+                        *zp = iz;
+                        *tp = t as u32;
                         hit = true;
                     }
                 }
@@ -246,6 +242,19 @@ pub fn rasterize(
     target.dirty = dirty.map(|(a, b, c, d)| (a as u32, b as u32, c as u32, d as u32));
     target.scratch = proj;
     stats
+}
+
+/// `v.round() as i64` (half away from zero) without the `roundf` call where `v` is small enough
+/// for an exact integer and fractional split.
+#[inline]
+fn round_i64(v: f32) -> i64 {
+    if v.abs() < 4_194_304.0 {
+        let i = v as i32;
+        let f = v - i as f32;
+        (i + (f >= 0.5) as i32 - (f <= -0.5) as i32) as i64
+    } else {
+        v.round() as i64
+    }
 }
 
 /// Unit normal of triangle `t` (outward for counter-clockwise-from-outside winding).
