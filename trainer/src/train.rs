@@ -344,6 +344,12 @@ fn compare_configs(old: &TrainConfig, new: &TrainConfig) -> Vec<String> {
 /// Train (or resume) a run. Returns the log; writes everything into `opts.out`.
 pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
     cfg.validate()?;
+    // The device first: a backend that cannot start (no GPU adapter) fails before any file is
+    // written.
+    let device = opts.backend.device()?;
+    if opts.progress {
+        eprintln!("backend: {}", opts.backend.describe(&device));
+    }
     let out = &opts.out;
     std::fs::create_dir_all(out)
         .with_context(|| format!("creating run folder {}", out.display()))?;
@@ -429,7 +435,6 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
     };
     write_json(&out.join(RUN_INFO), &info)?;
 
-    let device = opts.backend.device()?;
     let ad = device.clone().autodiff();
     device.seed(cfg.seed);
     let mut net = cfg.model.init(&ad);

@@ -48,6 +48,9 @@ struct Args {
 
 fn run(a: Args) -> Result<()> {
     let trained = load_trained(&a.model, a.backend)?;
+    if !a.quiet {
+        eprintln!("backend: {}", a.backend.describe(&trained.device));
+    }
     let run_dir = if a.model.is_file() {
         a.model
             .parent()

@@ -297,6 +297,7 @@ fn run(a: Args) -> Result<()> {
                 "convention": Convention::PROJECT.describe(),
                 "center_mm": center.to_array(), "center_px": [uv.x, uv.y],
                 "overlay": overlay, "inference_ms": ms, "engine": engine.name(),
+                "backend": a.backend.describe(&trained.device),
                 "truth": truth_euler.map(|t| serde_json::json!({
                     "pitch": t.pitch, "yaw": t.yaw, "roll": t.roll,
                 })),
@@ -319,6 +320,11 @@ fn run(a: Args) -> Result<()> {
             uv.x,
             uv.y,
             overlay.display()
+        );
+        println!(
+            "inference {ms:.2} ms ({} engine, backend {})",
+            engine.name(),
+            a.backend.describe(&trained.device)
         );
         if let (Some(t), Some(g)) = (truth_euler, geodesic) {
             println!(
