@@ -52,8 +52,9 @@ struct Args {
     json: bool,
     #[arg(long, value_enum, default_value_t = BackendKind::Flex)]
     backend: BackendKind,
-    /// Forward pass: `burn` (burn's forward on --backend, the default) or `fast` (the CPU
-    /// engine of `headpose_train::infer`; same outputs, not yet faster).
+    /// Forward pass: `fast` (the CPU engine of `headpose_train::infer`, the default with
+    /// `--backend flex`: burn's outputs, ~3x faster) or `burn` (burn's forward on --backend,
+    /// the default on GPU backends).
     #[arg(long, value_enum)]
     engine: Option<Engine>,
     /// Measure instead of predicting: fast engine vs burn on --backend, batch 1 (this thread),
