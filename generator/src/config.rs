@@ -37,6 +37,20 @@ pub struct GenConfig {
     /// What surrounds the person: `biwi` (nothing, background 0) or `scene` (background geometry).
     #[serde(default)]
     pub look: Look,
+    /// The renderer that wrote the frames: `cpu` (the z-buffer rasteriser) or `wgpu`. Their depth
+    /// agrees to well under a millimetre but not bit for bit, so a folder is resumed only with the
+    /// renderer it was started with. Folders written before this field was recorded read as `cpu`.
+    #[serde(default)]
+    pub renderer: Renderer,
+}
+
+/// The renderer recorded in `config.json` (`gen --renderer`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Renderer {
+    #[default]
+    Cpu,
+    Wgpu,
 }
 
 impl GenConfig {

@@ -7,7 +7,7 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 use headgen::background::Look;
 use headgen::bench::{Measurement, Stage, measure_cpu};
-use headgen::config::GenConfig;
+use headgen::config::{GenConfig, Renderer};
 use headgen::head::{ExpressionSampling, HeadSource};
 use headgen::layout::{self, Layout};
 use headgen::sample::{Placement, PoseDistribution, Range};
@@ -312,6 +312,7 @@ fn build_config(
             ..SceneParams::default()
         },
         look,
+        renderer: Renderer::Cpu,
     };
     Ok((cfg, source))
 }
@@ -330,7 +331,8 @@ fn gen_dataset(a: GenArgs) -> Result<()> {
             .build_global()
             .context("setting up worker threads")?;
     }
-    let (cfg, source) = build_config(&a.scene, count, a.seed, a.exr, a.layout)?;
+    let (mut cfg, source) = build_config(&a.scene, count, a.seed, a.exr, a.layout)?;
+    cfg.renderer = a.renderer.recorded();
     if a.layout != Layout::Gen {
         if a.shard.is_some() {
             bail!("--shard needs --layout gen (the real layouts are written whole)");
@@ -477,6 +479,14 @@ enum RendererArg {
 }
 
 impl RendererArg {
+    /// As recorded in config.json.
+    fn recorded(self) -> Renderer {
+        match self {
+            RendererArg::Cpu => Renderer::Cpu,
+            RendererArg::Wgpu => Renderer::Wgpu,
+        }
+    }
+
     fn name(self) -> &'static str {
         match self {
             RendererArg::Cpu => "cpu",

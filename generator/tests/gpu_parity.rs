@@ -247,6 +247,23 @@ fn gen_with_the_wgpu_renderer_writes_the_same_dataset_but_for_edge_pixels() {
         out
     };
     let (cpu, gpu) = (run("cpu"), run("wgpu"));
+    // config.json records the renderer, and a folder resumes only with the one it started with.
+    for (out, name) in [(&cpu, "cpu"), (&gpu, "wgpu")] {
+        let cfg: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(out.join("config.json")).expect("config.json"),
+        )
+        .expect("config JSON");
+        assert_eq!(cfg["renderer"], name, "config.json of --renderer {name}");
+    }
+    let mixed = std::process::Command::new(env!("CARGO_BIN_EXE_gen"))
+        .args(["--count", "8", "--clean", "-q", "--renderer", "cpu", "--out"])
+        .arg(&gpu)
+        .output()
+        .expect("run gen");
+    assert!(
+        !mixed.status.success(),
+        "resuming a wgpu folder with the cpu renderer must be refused"
+    );
     let labels = std::fs::read_to_string(cpu.join("labels.jsonl")).expect("cpu labels");
     assert_eq!(
         labels,
