@@ -106,13 +106,13 @@ mod tests {
 
     #[test]
     fn a_backend_not_compiled_in_is_a_clear_error() {
-        for kind in [BackendKind::Wgpu, BackendKind::Tch, BackendKind::TchCuda] {
-            let compiled = match kind {
-                BackendKind::Wgpu => cfg!(feature = "wgpu"),
-                _ => cfg!(feature = "tch"),
-            };
+        for (kind, compiled) in [
+            (BackendKind::Wgpu, cfg!(feature = "wgpu")),
+            (BackendKind::Tch, cfg!(feature = "tch")),
+            (BackendKind::TchCuda, cfg!(feature = "tch")),
+        ] {
             if !compiled {
-                let err = kind.device().err().expect("must fail").to_string();
+                let err = kind.device().expect_err("must fail").to_string();
                 assert!(err.contains("--features"), "{err}");
             }
         }
