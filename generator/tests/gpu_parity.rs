@@ -256,7 +256,15 @@ fn gen_with_the_wgpu_renderer_writes_the_same_dataset_but_for_edge_pixels() {
         assert_eq!(cfg["renderer"], name, "config.json of --renderer {name}");
     }
     let mixed = std::process::Command::new(env!("CARGO_BIN_EXE_gen"))
-        .args(["--count", "8", "--clean", "-q", "--renderer", "cpu", "--out"])
+        .args([
+            "--count",
+            "8",
+            "--clean",
+            "-q",
+            "--renderer",
+            "cpu",
+            "--out",
+        ])
         .arg(&gpu)
         .output()
         .expect("run gen");

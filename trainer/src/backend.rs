@@ -116,6 +116,9 @@ mod tests {
                 assert!(err.contains("--features"), "{err}");
             }
         }
-        assert_eq!(BackendKind::Flex.describe(&BackendKind::Flex.device().unwrap()), "flex");
+        assert_eq!(
+            BackendKind::Flex.describe(&BackendKind::Flex.device().unwrap()),
+            "flex"
+        );
     }
 }

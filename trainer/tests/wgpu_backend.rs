@@ -55,7 +55,10 @@ fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
 
 fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
     assert_eq!(a.len(), b.len());
-    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f32::max)
 }
 
 /// `net` saved to a file in `dir`, as `train` saves it.
@@ -105,7 +108,9 @@ fn wgpu_gradients_match_flex() {
     cpu.seed(5);
     let n = 16;
     let x = inputs(n, 4);
-    let t: Vec<f32> = (0..n * 3).map(|i| ((i * 37 % 23) as f32 / 23.0) - 0.5).collect();
+    let t: Vec<f32> = (0..n * 3)
+        .map(|i| ((i * 37 % 23) as f32 / 23.0) - 0.5)
+        .collect();
     let dir = tempfile::tempdir().unwrap();
     let weights = save(&cfg.init(&cpu), &dir);
     let step = |device: &Device| {
@@ -131,7 +136,10 @@ fn wgpu_gradients_match_flex() {
     let (la, ga) = step(&cpu);
     let (lb, gb) = step(&gpu);
     eprintln!("loss: flex {la:.6}, wgpu {lb:.6}");
-    assert!((la - lb).abs() <= 1e-4 * la.abs().max(1.0), "loss {la} vs {lb}");
+    assert!(
+        (la - lb).abs() <= 1e-4 * la.abs().max(1.0),
+        "loss {la} vs {lb}"
+    );
     for ((name, a), (_, b)) in ga.iter().zip(&gb) {
         let scale = a.iter().map(|v| v.abs()).fold(0.0, f32::max);
         let d = max_abs_diff(a, b);
@@ -140,7 +148,10 @@ fn wgpu_gradients_match_flex() {
             d / scale
         );
         assert!(scale > 0.0, "{name}: zero gradient");
-        assert!(d <= GRAD_REL_TOL * scale, "{name}: gradients differ by {d} (scale {scale})");
+        assert!(
+            d <= GRAD_REL_TOL * scale,
+            "{name}: gradients differ by {d} (scale {scale})"
+        );
     }
 }
 
@@ -185,7 +196,12 @@ fn short_training_on_wgpu_evaluates_alike_on_both_backends() {
     );
     assert_eq!(outcome.info.backend, "wgpu");
     for e in &outcome.log.epochs {
-        assert!(e.train_loss.is_finite(), "epoch {}: loss {}", e.epoch, e.train_loss);
+        assert!(
+            e.train_loss.is_finite(),
+            "epoch {}: loss {}",
+            e.epoch,
+            e.train_loss
+        );
     }
     let store = headpose_train::data::load(&[data], None, None, false).unwrap();
     let n = store.len().min(24);
