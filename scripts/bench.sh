@@ -107,9 +107,10 @@ gen_bench() { # scene-name, extra flags...
     local name="$1"; shift
     log "gen bench ($name)"
     "$GEN" bench --frames "$GEN_FRAMES" --threads 1,2 "$@" | tee "$OUT/gen-$name.txt" >&2
-    # 4 columns (stage threads frames/s ms) or 5 with a renderer column (CPU rows only).
-    awk -v n="$name" '$1 ~ /^render/ && (NF == 4 || (NF == 5 && $2 == "cpu")) {
-        printf "gen\t%s\t1\t%s:%s\t%s\n", $(NF - 2), n, $1, $(NF - 1) }' \
+    # Columns: stage [renderer] threads frames/s ms/frame [cpu ms/frame]; CPU renderer rows only.
+    awk -v n="$name" '$1 ~ /^render/ {
+        if (NF == 4) { t = $2; f = $3 } else if ($2 == "cpu") { t = $3; f = $4 } else next
+        printf "gen\t%s\t1\t%s:%s\t%s\n", t, n, $1, f }' \
         "$OUT/gen-$name.txt" >>"$RES"
 }
 gen_bench head --no-body --no-hair
