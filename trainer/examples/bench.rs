@@ -32,7 +32,7 @@ use burn::optim::momentum::MomentumConfig;
 use burn::optim::{GradientsParams, SgdConfig};
 use burn::tensor::{Device, Distribution, Tensor, TensorData};
 use headpose_core::{Dataset, DepthImage, FrameLabel};
-use headpose_train::infer::{FastNet, Scratch, simd_name};
+use headpose_train::infer::{FastNet, Scratch, simd_name, time_ms};
 use headpose_train::preprocess::{CropSpec, INPUT_SIZE, network_input};
 use headpose_train::{BackendKind, HeadPoseNetConfig, TrainConfig};
 
@@ -264,46 +264,35 @@ fn main() -> Result<()> {
         let fast_result = |key: &str, value: f64| println!("RESULT_FAST\t{key}\t{value:.6}");
         let mut scratch = Scratch::default();
         let one = |i: usize| &inputs.x[(i % FRAMES) * PIXELS..][..PIXELS];
-        for i in 0..10 {
+        let mut i = 0;
+        let b1_ms = time_ms(reps * 10, || {
             std::hint::black_box(fast.forward(one(i), &mut scratch));
-        }
-        let mut t = Vec::new();
-        for i in 0..reps * 10 {
-            let t0 = Instant::now();
-            std::hint::black_box(fast.forward(one(i), &mut scratch));
-            t.push(t0.elapsed().as_secs_f64());
-        }
-        let b1 = median(t);
+            i += 1;
+        });
         let x64 = [&inputs.x[..64 * PIXELS], &inputs.x[64 * PIXELS..]];
-        std::hint::black_box(fast.forward_batch(x64[0]));
-        let mut t = Vec::new();
-        for i in 0..reps {
-            let t0 = Instant::now();
-            std::hint::black_box(fast.forward_batch(x64[i % 2]));
-            t.push(t0.elapsed().as_secs_f64());
-        }
-        let b64 = 64.0 / median(t);
+        let mut i = 0;
+        let b64 = 64e3
+            / time_ms(reps, || {
+                std::hint::black_box(fast.forward_batch(x64[i % 2]));
+                i += 1;
+            });
         println!(
-            "fast engine ({}): batch 1 {:.3} ms a frame, batch 64 {b64:.0} frames/s",
-            simd_name(),
-            b1 * 1e3
+            "fast engine ({}): batch 1 {b1_ms:.3} ms a frame, batch 64 {b64:.0} frames/s",
+            simd_name()
         );
-        fast_result("infer_b1_ms", b1 * 1e3);
+        fast_result("infer_b1_ms", b1_ms);
         fast_result("infer_b64_fps", b64);
         if let Some((depths, labels)) = frames.as_ref() {
-            let mut e2e_t = Vec::new();
-            for i in 0..reps * 10 + 10 {
+            let mut i = 0;
+            let e_ms = time_ms(reps * 10, || {
                 let (d, l) = (&depths[i % FRAMES], &labels[i % FRAMES]);
-                let t0 = Instant::now();
-                let x = network_input(d, &l.intrinsics, &spec(l))?;
-                std::hint::black_box(fast.forward(&x, &mut scratch));
-                if i >= 10 {
-                    e2e_t.push(t0.elapsed().as_secs_f64());
+                if let Ok(x) = network_input(d, &l.intrinsics, &spec(l)) {
+                    std::hint::black_box(fast.forward(&x, &mut scratch));
                 }
-            }
-            let e = median(e2e_t);
-            println!("fast engine end to end, batch 1: {:.3} ms a frame", e * 1e3);
-            fast_result("e2e_ms", e * 1e3);
+                i += 1;
+            });
+            println!("fast engine end to end, batch 1: {e_ms:.3} ms a frame");
+            fast_result("e2e_ms", e_ms);
         }
     }
 

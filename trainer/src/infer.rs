@@ -29,10 +29,10 @@ use crate::model::{HeadPoseNet, HeadPoseNetConfig};
 const L: usize = 32;
 
 /// Which engine computes the forward pass in `eval` and `predict`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+/// The default per backend is [`crate::eval::default_engine`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Engine {
     /// This module's CPU engine (the default on the flex backend: burn's outputs, ~3x faster).
-    #[default]
     Fast,
     /// burn's forward pass on the chosen `--backend` (the default on GPU backends).
     Burn,
@@ -534,7 +534,8 @@ fn median_ms(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2] * 1e3
 }
 
-fn time_ms(reps: usize, mut f: impl FnMut()) -> f64 {
+/// Median wall time of `reps` calls of `f` in ms, after `reps / 10` (at least 2) warm-up calls.
+pub fn time_ms(reps: usize, mut f: impl FnMut()) -> f64 {
     for _ in 0..reps.div_ceil(10).max(2) {
         f();
     }
