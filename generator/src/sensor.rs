@@ -860,8 +860,25 @@ fn v1_surfaces(view: &SceneView, d: &KinectV1Drawn, fb32: f32, r: &Region, wk: &
         let (nx, ny, nz) = (&mut rows.nx[..w], &mut rows.ny[..w], &mut rows.nz[..w]);
         let (cos, acos) = (&mut rows.cos[..w], &mut rows.acos[..w]);
         let (g, pr) = (&mut rows.g[..w], &mut rows.pr[..w]);
-        // Depth, projector-side position and raw disparity, every pixel (vectorised).
-        for x in 0..w {
+        // The row's surface pixels lie in `sl..=sr`. Everything right of `sr` is lit wall (the
+        // wall's projector position grows with x, so nothing to its right can shadow it), and
+        // so is everything left of the first lit wall pixel left of `sl`: those pixels need no
+        // per-pixel work, and skipping them gives exactly what the full passes give.
+        let kraw = &mut wk.kraw[li0..li0 + w];
+        let taps = &mut wk.taps[li0..li0 + w];
+        let Some(sl) = tri.iter().position(|&t| t != NO_TRIANGLE) else {
+            kraw.fill(wall_k);
+            taps.fill(WALL_TAP);
+            wk.spans.push((w, 0));
+            continue;
+        };
+        let sr = tri.iter().rposition(|&t| t != NO_TRIANGLE).unwrap_or(sl);
+        let e = sr + 1;
+        // Depth, projector-side position and raw disparity up to the last surface pixel
+        // (vectorised).
+        let (tri, inv) = (&tri[..e], &inv[..e]);
+        let (xf, z, xp, kz) = (&xf[..e], &mut z[..e], &mut xp[..e], &mut kz[..e]);
+        for x in 0..e {
             let surf = tri[x] != NO_TRIANGLE;
             // `RenderTarget::depth_at`.
             let zs = if inv[x] > 0.0 { 1.0 / inv[x] } else { 0.0 };
@@ -870,16 +887,26 @@ fn v1_surfaces(view: &SceneView, d: &KinectV1Drawn, fb32: f32, r: &Region, wk: &
             xp[x] = xf[x] - fb32 / zi;
             kz[x] = doff - c / zi;
         }
-        // The shadow scan: a pixel is lit when nothing to its right projects left of it.
-        let kraw = &mut wk.kraw[li0..li0 + w];
-        let mut m = f32::INFINITY;
+        // The shadow scan: a pixel is lit when nothing to its right projects left of it. Right
+        // of `sr` every pixel is lit wall and the running minimum is the wall's position at
+        // `sr + 1` (computed as the pass above would).
+        kraw[e..].fill(wall_k);
+        let mut m = if e < w {
+            rows.xf[e] - fb32 / wall_z
+        } else {
+            f32::INFINITY
+        };
         let (mut lo, mut hi) = (w, 0);
-        let mut any_surface = false;
-        for x in (0..w).rev() {
+        for x in (0..e).rev() {
             let wall = tri[x] == NO_TRIANGLE;
             if xp[x] < m {
                 m = xp[x];
                 kraw[x] = if wall { wall_k } else { kz[x] };
+                if x < sl {
+                    // Lit wall left of every surface: so is the rest of the row.
+                    kraw[..x].fill(wall_k);
+                    break;
+                }
             } else {
                 kraw[x] = INVALID;
             }
@@ -887,17 +914,16 @@ fn v1_surfaces(view: &SceneView, d: &KinectV1Drawn, fb32: f32, r: &Region, wk: &
                 lo = x;
                 hi = hi.max(x);
             }
-            any_surface |= !wall;
         }
         wk.spans.push((lo, hi));
-        if !any_surface {
-            wk.taps[li0..li0 + w].fill(WALL_TAP);
-            continue;
-        }
         // Normals: neighbouring pixels mostly share a triangle, so one normal a run.
         let mut last = NO_TRIANGLE;
         let mut nrm = Vec3::ZERO;
-        for x in 0..w {
+        let (tri, z) = (&tri[sl..], &z[sl..]);
+        let (ray_x, nx, ny, nz) = (&ray_x[sl..e], &mut nx[sl..e], &mut ny[sl..e], &mut nz[sl..e]);
+        let (cos, acos, g, pr) = (&mut cos[sl..e], &mut acos[sl..e], &mut g[sl..e], &mut pr[sl..e]);
+        let ns = e - sl;
+        for x in 0..ns {
             let ti = tri[x];
             if ti != NO_TRIANGLE && ti != last {
                 last = ti;
@@ -907,21 +933,21 @@ fn v1_surfaces(view: &SceneView, d: &KinectV1Drawn, fb32: f32, r: &Region, wk: &
         }
         // Incidence cosine, `(-n . ray / |ray|).clamp(0, 1)` as glam computes it (vectorised).
         let ry = (gy as f32 - cy) / fy;
-        for x in 0..w {
+        for x in 0..ns {
             let ray = Vec3::new(ray_x[x], ry, 1.0);
             let n = Vec3::new(nx[x], ny[x], nz[x]);
             cos[x] = (-n.dot(ray) / ray.length()).clamp(0.0, 1.0);
         }
         // The angle, where the noise term or the grazing ramp needs it (libm).
-        for x in 0..w {
+        for x in 0..ns {
             if tri[x] != NO_TRIANGLE && (cos[x] <= 0.995 || cos[x] < cos_a0) {
                 acos[x] = cos[x].acos();
             }
         }
         // Noise gain g = 1 + [NIL]'s grazing-angle term 1e-4 theta^2 / (pi/2 - theta)^2 (m,
         // theta capped at 89 degrees, 0 below 5.7) / (sqrt(z) base(z)), and the grazing ramp
-        // (vectorised).
-        for x in 0..w {
+        // (vectorised). Values at wall pixels are never read.
+        for x in 0..ns {
             let th = acos[x].min(th_max);
             let q = std::f32::consts::FRAC_PI_2 - th;
             let term = if cos[x] > 0.995 {
@@ -934,10 +960,12 @@ fn v1_surfaces(view: &SceneView, d: &KinectV1Drawn, fb32: f32, r: &Region, wk: &
             g[x] = 1.0 + term / (zm.sqrt() * base);
             pr[x] = ((acos[x] - a0) / ramp).clamp(0.0, 1.0);
         }
-        let taps = &mut wk.taps[li0..li0 + w];
+        taps[..sl].fill(WALL_TAP);
+        taps[e..].fill(WALL_TAP);
+        let taps = &mut taps[sl..e];
         let mut last = NO_TRIANGLE;
         let mut mat = Material::Other;
-        for x in 0..w {
+        for x in 0..ns {
             let ti = tri[x];
             if ti == NO_TRIANGLE {
                 taps[x] = WALL_TAP;
