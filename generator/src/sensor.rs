@@ -705,6 +705,17 @@ fn round_i32(v: f32) -> i32 {
     }
 }
 
+/// `v as i32` for `0 <= v < 2^22` (jitter sample positions, clamped into the region), without
+/// the saturating conversion's range and NaN fix-ups, so the loop around it vectorises: adding
+/// 2^23 rounds `v` to the nearest integer in the low mantissa bits, and one compare turns the
+/// rounding into truncation. Exact over that range.
+#[inline]
+fn trunc_small(v: f32) -> i32 {
+    debug_assert!((0.0..4_194_304.0).contains(&v));
+    let r = ((v + 8_388_608.0).to_bits() as i32).wrapping_sub(0x4B00_0000);
+    r - ((r as f32) > v) as i32
+}
+
 /// A measured raw disparity (not [`INVALID`]).
 #[inline]
 fn valid(k: f32) -> bool {
@@ -1071,13 +1082,13 @@ fn v1_jitter(r: &Region, js: f32, wall_k: f32, seed: u64, wk: &mut V1Work) {
         for x in lo..hi {
             let sx = (xf[x] + FastRng::gauss_of(gx[x]) * js).max(0.0).min(wmax);
             let sy = (yf + FastRng::gauss_of(gy[x]) * js).max(0.0).min(hmax);
-            let (fx0, fy0) = (sx as i32, sy as i32);
+            let (fx0, fy0) = (trunc_small(sx), trunc_small(sy));
             ax[x] = sx - fx0 as f32;
             ay[x] = sy - fy0 as f32;
             fx0s[x] = fx0;
             fy0s[x] = fy0;
-            nxs[x] = (sx + 0.5) as i32;
-            nys[x] = (sy + 0.5) as i32;
+            nxs[x] = trunc_small(sx + 0.5);
+            nys[x] = trunc_small(sy + 0.5);
         }
         // Nearest neighbour, or bilinear where all four taps agree within one raw step (never
         // mixing depths across an edge).
@@ -1682,4 +1693,27 @@ fn correlated_noise(r: &Region, sigma: f32, seed: u64) -> Vec<f32> {
     let mut out = Vec::with_capacity(r.len());
     NoiseWork::default().rows(r, sigma, seed, |_, row| out.extend_from_slice(row));
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn trunc_small_is_the_saturating_cast() {
+        // Every 61st bit pattern of [0, 2^22), plus integers, halves and their neighbours.
+        let top = 4_194_304f32.to_bits();
+        let mut bits = (0..top).step_by(61).map(f32::from_bits).collect::<Vec<_>>();
+        for i in 0..5000 {
+            for v in [i as f32, i as f32 + 0.5] {
+                bits.extend([v, f32::from_bits(v.to_bits() + 1)]);
+                if v > 0.0 {
+                    bits.push(f32::from_bits(v.to_bits() - 1));
+                }
+            }
+        }
+        for v in bits {
+            assert_eq!(trunc_small(v), v as i32, "{v}");
+        }
+    }
 }
