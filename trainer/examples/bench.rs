@@ -13,7 +13,8 @@
 //! - `BENCH_NATIVE_TANH=1`: burn's tanh instead of `1 - 2 / (exp(2x) + 1)`;
 //! - `BENCH_ACT=1`: also time the activation candidates on 1.73 M elements;
 //! - `BENCH_ONLY=a,b`: only these figures, of `infer1`, `infer64`, `e2e`, `train-single`,
-//!   `train-siamese`, `fast` (the fast CPU engine's batch 1, batch 64 and end to end; flex only)
+//!   `train-siamese`, `fast` (the fast CPU engine's batch 1, batch 64 and end to end; flex only),
+//!   `fast-train` (the CPU training engine's single and Siamese steps; flex only)
 //!   (to profile one of them).
 //!
 //! The training step is `train`'s: two weight-shared passes (Siamese) or one, `L_cnn1 + L_cnn2 +
@@ -32,7 +33,8 @@ use burn::optim::momentum::MomentumConfig;
 use burn::optim::{GradientsParams, SgdConfig};
 use burn::tensor::{Device, Distribution, Tensor, TensorData};
 use headpose_core::{Dataset, DepthImage, FrameLabel};
-use headpose_train::infer::{FastNet, Scratch, simd_name, time_ms};
+use headpose_train::fasttrain::{Example, Sgd, Trainee};
+use headpose_train::infer::{FastNet, Params, Scratch, simd_name, time_ms};
 use headpose_train::preprocess::{CropSpec, INPUT_SIZE, network_input};
 use headpose_train::{BackendKind, HeadPoseNetConfig, TrainConfig};
 
@@ -296,8 +298,42 @@ fn main() -> Result<()> {
         }
     }
 
-    // Training steps, as `train` takes them (its default optimiser settings).
+    // The CPU training engine (`fasttrain`, the default of `train` on flex): the same step on
+    // the same inputs, as `RESULT_FAST` train rows.
     let tc = TrainConfig::new();
+    if backend == BackendKind::Flex && want("fast-train") {
+        let mut t = Trainee::new(Params::from_burn(&net, &cfg)?)?;
+        let sgd = Sgd::from_config(&tc);
+        let mut velocity = None;
+        let ex: Vec<Example<'_>> = inputs
+            .x
+            .chunks_exact(PIXELS)
+            .zip(inputs.t.chunks_exact(3))
+            .map(|(x, y)| (x, [y[0], y[1], y[2]]))
+            .collect();
+        let (a, b) = ex.split_at(64);
+        for siamese in [false, true] {
+            let ms = time_ms(reps.max(3), || {
+                let (g, loss) = t.gradients(a, siamese.then_some(b), 1.0 / 64.0);
+                std::hint::black_box(loss);
+                t.step(&sgd, tc.lr_end as f32, g, &mut velocity);
+            });
+            let s = ms / 1e3;
+            if siamese {
+                println!(
+                    "fast engine training, Siamese step of 64 pairs: {:.1} pairs/s = {:.0} images/s",
+                    64.0 / s,
+                    128.0 / s
+                );
+                println!("RESULT_FAST\ttrain_siam_pps\t{:.6}", 64.0 / s);
+            } else {
+                println!("fast engine training, batch 64: {:.0} samples/s", 64.0 / s);
+                println!("RESULT_FAST\ttrain_single_sps\t{:.6}", 64.0 / s);
+            }
+        }
+    }
+
+    // Training steps, as `train` takes them (its default optimiser settings).
     let ad = device.clone().autodiff();
     let mut net = cfg.init(&ad);
     let mut optim = SgdConfig::new()

@@ -26,7 +26,7 @@ use rayon::prelude::*;
 use crate::model::{HeadPoseNet, HeadPoseNetConfig};
 
 /// Output channels per weight block (two AVX-512 registers, four AVX2 registers).
-const L: usize = 32;
+pub(crate) const L: usize = 32;
 
 /// Which engine computes the forward pass in `eval` and `predict`.
 /// The default per backend is [`crate::eval::default_engine`].
@@ -47,37 +47,262 @@ impl Engine {
     }
 }
 
-/// One convolution (or fully connected layer as a 1x1 convolution), weights in blocks of
-/// [`L`] output channels.
-#[derive(Debug, Clone)]
-struct Layer {
-    k: usize,
-    cin: usize,
-    cout: usize,
+/// Shape of one layer of the engine: a convolution, or a fully connected layer as a 1x1
+/// convolution on a 1x1 feature map.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LayerShape {
+    pub k: usize,
+    pub cin: usize,
+    pub cout: usize,
     /// 2x2 max-pool (stride 2) after the convolution.
-    pool: bool,
+    pub pool: bool,
     /// tanh after the (pooled) convolution.
-    tanh: bool,
+    pub tanh: bool,
+}
+
+/// The network's parameters in the engine's layout, shared by inference ([`FastNet`]) and the
+/// CPU training engine ([`crate::fasttrain`]): per layer, weights `[co][ky][kx][ci]` (so that
+/// one kernel row of one output channel is contiguous, as is an input window row of the
+/// channels-last activations) and biases `[co]`. Converted from and to burn's module once, so
+/// checkpoints stay burn records.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Params {
+    pub input_size: usize,
+    pub shapes: Vec<LayerShape>,
+    pub w: Vec<Vec<f32>>,
+    pub b: Vec<Vec<f32>>,
+}
+
+impl Params {
+    /// Copy the weights out of a burn network (any backend), checking that the engine can run
+    /// it.
+    pub fn from_burn(net: &HeadPoseNet, cfg: &HeadPoseNetConfig) -> Result<Self> {
+        let (mut shapes, mut ws, mut bs) = (Vec::new(), Vec::new(), Vec::new());
+        let convs = [
+            (&net.conv1, true),
+            (&net.conv2, true),
+            (&net.conv3, true),
+            (&net.conv4, false),
+            (&net.conv5, false),
+        ];
+        for (i, (c, pool)) in convs.into_iter().enumerate() {
+            if c.stride != [1, 1] || c.dilation != [1, 1] || c.groups != 1 {
+                bail!("conv{}: only stride 1, dilation 1, one group", i + 1);
+            }
+            let (d, w) = values(c.weight.val())?;
+            let (cout, cin, k) = (d[0], d[1], d[2]);
+            if d[3] != k {
+                bail!("conv{}: square kernels only, got {d:?}", i + 1);
+            }
+            let b = match &c.bias {
+                Some(b) => values(b.val())?.1,
+                None => vec![0.0; cout],
+            };
+            // burn's [co][ci][ky][kx] -> [co][ky][kx][ci].
+            let mut o = vec![0.0f32; w.len()];
+            for co in 0..cout {
+                for ci in 0..cin {
+                    for t in 0..k * k {
+                        o[(co * k * k + t) * cin + ci] = w[(co * cin + ci) * k * k + t];
+                    }
+                }
+            }
+            shapes.push(LayerShape {
+                k,
+                cin,
+                cout,
+                pool,
+                tanh: true,
+            });
+            ws.push(o);
+            bs.push(b);
+        }
+        for (i, (fc, tanh)) in [(&net.fc1, true), (&net.fc2, false)]
+            .into_iter()
+            .enumerate()
+        {
+            let (d, w) = values(fc.weight.val())?;
+            let (din, dout) = (d[0], d[1]);
+            // burn's Linear is [d_input, d_output]; transpose to [out][in].
+            let mut wt = vec![0.0f32; din * dout];
+            for o in 0..dout {
+                for n in 0..din {
+                    wt[o * din + n] = w[n * dout + o];
+                }
+            }
+            let b = match &fc.bias {
+                Some(b) => values(b.val())?.1,
+                None => vec![0.0; dout],
+            };
+            if b.len() != dout {
+                bail!("fc{}: bias {} for {dout} outputs", i + 1, b.len());
+            }
+            shapes.push(LayerShape {
+                k: 1,
+                cin: din,
+                cout: dout,
+                pool: false,
+                tanh,
+            });
+            ws.push(wt);
+            bs.push(b);
+        }
+        let p = Params {
+            input_size: cfg.input_size,
+            shapes,
+            w: ws,
+            b: bs,
+        };
+        p.sizes()?;
+        Ok(p)
+    }
+
+    /// `template` (a network of the same architecture, e.g. the one these parameters came
+    /// from) with its parameters replaced by these; the parameter ids are kept.
+    pub fn to_burn(&self, template: HeadPoseNet) -> HeadPoseNet {
+        use burn::tensor::TensorData;
+        let mut net = template;
+        let conv = |c: burn::nn::conv::Conv2d, l: usize| {
+            let sh = self.shapes[l];
+            let (k, cin, cout) = (sh.k, sh.cin, sh.cout);
+            let mut w = vec![0.0f32; self.w[l].len()];
+            for co in 0..cout {
+                for ci in 0..cin {
+                    for t in 0..k * k {
+                        w[(co * cin + ci) * k * k + t] = self.w[l][(co * k * k + t) * cin + ci];
+                    }
+                }
+            }
+            let b = self.b[l].clone();
+            burn::nn::conv::Conv2d {
+                weight: c
+                    .weight
+                    .map(|t| Tensor::from_data(TensorData::new(w, [cout, cin, k, k]), &t.device())),
+                bias: c
+                    .bias
+                    .map(|p| p.map(|t| Tensor::from_data(TensorData::new(b, [cout]), &t.device()))),
+                ..c
+            }
+        };
+        let fc = |f: burn::nn::Linear, l: usize| {
+            let sh = self.shapes[l];
+            let (din, dout) = (sh.cin, sh.cout);
+            let mut w = vec![0.0f32; din * dout];
+            for o in 0..dout {
+                for n in 0..din {
+                    w[n * dout + o] = self.w[l][o * din + n];
+                }
+            }
+            let b = self.b[l].clone();
+            burn::nn::Linear {
+                weight: f
+                    .weight
+                    .map(|t| Tensor::from_data(TensorData::new(w, [din, dout]), &t.device())),
+                bias: f
+                    .bias
+                    .map(|p| p.map(|t| Tensor::from_data(TensorData::new(b, [dout]), &t.device()))),
+            }
+        };
+        net.conv1 = conv(net.conv1, 0);
+        net.conv2 = conv(net.conv2, 1);
+        net.conv3 = conv(net.conv3, 2);
+        net.conv4 = conv(net.conv4, 3);
+        net.conv5 = conv(net.conv5, 4);
+        net.fc1 = fc(net.fc1, 5);
+        net.fc2 = fc(net.fc2, 6);
+        net
+    }
+
+    /// The same shapes, all zero (gradient and velocity buffers).
+    pub fn zeros_like(&self) -> Self {
+        Params {
+            input_size: self.input_size,
+            shapes: self.shapes.clone(),
+            w: self.w.iter().map(|v| vec![0.0; v.len()]).collect(),
+            b: self.b.iter().map(|v| vec![0.0; v.len()]).collect(),
+        }
+    }
+
+    /// Every parameter tensor (weights and biases of each layer), in a fixed order.
+    pub fn tensors(&self) -> impl Iterator<Item = &Vec<f32>> {
+        self.w.iter().zip(&self.b).flat_map(|(w, b)| [w, b])
+    }
+
+    /// [`Params::tensors`], mutable.
+    pub fn tensors_mut(&mut self) -> impl Iterator<Item = &mut Vec<f32>> {
+        self.w
+            .iter_mut()
+            .zip(self.b.iter_mut())
+            .flat_map(|(w, b)| [w, b])
+    }
+
+    /// Input side of each layer, its convolution's output side and its (pooled) output side,
+    /// checked layer by layer.
+    pub fn sizes(&self) -> Result<Vec<[usize; 3]>> {
+        let mut s = self.input_size;
+        let mut c = 1;
+        let mut out = Vec::new();
+        if self.shapes.len() != self.w.len() || self.shapes.len() != self.b.len() {
+            bail!(
+                "parameters of {} layers for {} shapes",
+                self.w.len(),
+                self.shapes.len()
+            );
+        }
+        for (i, l) in self.shapes.iter().enumerate() {
+            if l.cin != c {
+                bail!("layer {}: {} input channels, expected {c}", i + 1, l.cin);
+            }
+            if s < l.k {
+                bail!("layer {}: input {s}x{s} smaller than the kernel", i + 1);
+            }
+            if self.w[i].len() != l.cout * l.k * l.k * l.cin || self.b[i].len() != l.cout {
+                bail!("layer {}: parameter sizes do not match its shape", i + 1);
+            }
+            let o = s - l.k + 1;
+            let so = if l.pool { o / 2 } else { o };
+            out.push([s, o, so]);
+            s = so;
+            c = l.cout;
+            if i >= 5 && s != 1 {
+                bail!("the feature map is {s}x{s} before the fully connected layers");
+            }
+        }
+        if c != 3 {
+            bail!("the network has {c} outputs, expected 3");
+        }
+        Ok(out)
+    }
+}
+
+/// One layer with its weights in blocks of [`L`] output channels (zero-padded).
+#[derive(Debug, Clone)]
+pub(crate) struct Layer {
+    pub(crate) k: usize,
+    pub(crate) cin: usize,
+    pub(crate) cout: usize,
+    pub(crate) pool: bool,
+    pub(crate) tanh: bool,
     /// Per block: `k * k * cin` weight vectors (`[ky][kx][cin]`) and the bias.
     blocks: Vec<(Vec<[f32; L]>, [f32; L])>,
 }
 
 impl Layer {
-    /// From `w[co][ci][ky][kx]` (burn's Conv2d layout) and `b[co]`.
-    fn new(
-        w: &[f32],
-        b: &[f32],
-        cout: usize,
-        cin: usize,
-        k: usize,
-        pool: bool,
-        tanh: bool,
-    ) -> Self {
-        assert_eq!(w.len(), cout * cin * k * k);
+    /// From `w[co][ky][kx][ci]` and `b[co]` ([`Params`]' layout).
+    fn new(sh: LayerShape, w: &[f32], b: &[f32]) -> Self {
+        let LayerShape {
+            k,
+            cin,
+            cout,
+            pool,
+            tanh,
+        } = sh;
+        let kkc = k * k * cin;
+        assert_eq!(w.len(), cout * kkc);
         assert_eq!(b.len(), cout);
         let blocks = (0..cout.div_ceil(L))
             .map(|blk| {
-                let mut ws = vec![[0.0f32; L]; k * k * cin];
+                let mut ws = vec![[0.0f32; L]; kkc];
                 let mut bias = [0.0f32; L];
                 for j in 0..L {
                     let co = blk * L + j;
@@ -85,13 +310,8 @@ impl Layer {
                         break;
                     }
                     bias[j] = b[co];
-                    for ci in 0..cin {
-                        for ky in 0..k {
-                            for kx in 0..k {
-                                ws[(ky * k + kx) * cin + ci][j] =
-                                    w[((co * cin + ci) * k + ky) * k + kx];
-                            }
-                        }
+                    for (t, v) in ws.iter_mut().enumerate() {
+                        v[j] = w[co * kkc + t];
                     }
                 }
                 (ws, bias)
@@ -111,12 +331,12 @@ impl Layer {
 /// The trained network's weights, ready for [`FastNet::forward`].
 #[derive(Debug, Clone)]
 pub struct FastNet {
-    layers: Vec<Layer>,
-    input_size: usize,
+    pub(crate) layers: Vec<Layer>,
+    pub(crate) input_size: usize,
     /// Largest activation (floats) between two layers, for the scratch buffers.
     max_act: usize,
     /// Largest conv output row (pixels), for the row buffers.
-    max_row: usize,
+    pub(crate) max_row: usize,
 }
 
 fn values<const D: usize>(t: Tensor<D>) -> Result<(Vec<usize>, Vec<f32>)> {
@@ -140,77 +360,24 @@ pub struct Scratch {
 impl FastNet {
     /// Copy the weights out of a burn network (any backend).
     pub fn from_burn(net: &HeadPoseNet, cfg: &HeadPoseNetConfig) -> Result<Self> {
-        let mut layers = Vec::new();
-        let convs = [
-            (&net.conv1, true),
-            (&net.conv2, true),
-            (&net.conv3, true),
-            (&net.conv4, false),
-            (&net.conv5, false),
-        ];
-        for (i, (c, pool)) in convs.into_iter().enumerate() {
-            if c.stride != [1, 1] || c.dilation != [1, 1] || c.groups != 1 {
-                bail!("conv{}: only stride 1, dilation 1, one group", i + 1);
-            }
-            let (d, w) = values(c.weight.val())?;
-            let (cout, cin, k) = (d[0], d[1], d[2]);
-            if d[3] != k {
-                bail!("conv{}: square kernels only, got {d:?}", i + 1);
-            }
-            let b = match &c.bias {
-                Some(b) => values(b.val())?.1,
-                None => vec![0.0; cout],
-            };
-            layers.push(Layer::new(&w, &b, cout, cin, k, pool, true));
-        }
-        for (i, (fc, tanh)) in [(&net.fc1, true), (&net.fc2, false)]
-            .into_iter()
-            .enumerate()
-        {
-            let (d, w) = values(fc.weight.val())?;
-            let (din, dout) = (d[0], d[1]);
-            // burn's Linear is [d_input, d_output]; transpose to the conv layout [out][in].
-            let mut wt = vec![0.0f32; din * dout];
-            for o in 0..dout {
-                for n in 0..din {
-                    wt[o * din + n] = w[n * dout + o];
-                }
-            }
-            let b = match &fc.bias {
-                Some(b) => values(b.val())?.1,
-                None => vec![0.0; dout],
-            };
-            if b.len() != dout {
-                bail!("fc{}: bias {} for {dout} outputs", i + 1, b.len());
-            }
-            layers.push(Layer::new(&wt, &b, dout, din, 1, false, tanh));
-        }
-        // Shapes, checked layer by layer.
-        let mut s = cfg.input_size;
-        let mut c = 1;
-        let (mut max_act, mut max_row) = (s * s, 0);
-        for (i, l) in layers.iter().enumerate() {
-            if l.cin != c {
-                bail!("layer {}: {} input channels, expected {c}", i + 1, l.cin);
-            }
-            if s < l.k {
-                bail!("layer {}: input {s}x{s} smaller than the kernel", i + 1);
-            }
-            let o = s - l.k + 1;
+        Self::from_params(&Params::from_burn(net, cfg)?)
+    }
+
+    /// The engine for these parameters (checked: shapes chain, 3 outputs).
+    pub fn from_params(p: &Params) -> Result<Self> {
+        let sizes = p.sizes()?;
+        let layers = (0..p.shapes.len())
+            .map(|i| Layer::new(p.shapes[i], &p.w[i], &p.b[i]))
+            .collect::<Vec<_>>();
+        let mut max_act = p.input_size * p.input_size;
+        let mut max_row = 0;
+        for (l, [_, o, so]) in layers.iter().zip(&sizes) {
             max_row = max_row.max(2 * o);
-            s = if l.pool { o / 2 } else { o };
-            c = l.cout;
-            max_act = max_act.max(s * s * c);
-            if i >= 5 && s != 1 {
-                bail!("the feature map is {s}x{s} before the fully connected layers");
-            }
-        }
-        if c != 3 {
-            bail!("the network has {c} outputs, expected 3");
+            max_act = max_act.max(so * so * l.cout);
         }
         Ok(FastNet {
             layers,
-            input_size: cfg.input_size,
+            input_size: p.input_size,
             max_act,
             max_row,
         })
@@ -263,7 +430,7 @@ impl FastNet {
         let (mut src, mut dst) = (a, b);
         let mut s = self.input_size;
         for l in &self.layers {
-            s = layer::<S, P, V>(simd, l, &src[..], s, &mut dst[..], rows);
+            s = layer::<S, P, V>(simd, l, &src[..], s, &mut dst[..], rows, None);
             std::mem::swap(&mut src, &mut dst);
         }
         [src[0], src[1], src[2]]
@@ -301,13 +468,13 @@ impl pulp::WithSimd for Fwd<'_> {
 
 /// [`L`] floats as `V` vectors.
 #[inline(always)]
-fn load<S: Simd, const V: usize>(x: &[f32; L]) -> [S::f32s; V] {
+pub(crate) fn load<S: Simd, const V: usize>(x: &[f32; L]) -> [S::f32s; V] {
     let (head, _) = S::as_simd_f32s(&x[..]);
     std::array::from_fn(|v| head[v])
 }
 
 #[inline(always)]
-fn store<S: Simd, const V: usize>(out: &mut [f32; L], v: &[S::f32s; V]) {
+pub(crate) fn store<S: Simd, const V: usize>(out: &mut [f32; L], v: &[S::f32s; V]) {
     let (head, _) = S::as_mut_simd_f32s(&mut out[..]);
     head[..V].copy_from_slice(v);
 }
@@ -383,56 +550,84 @@ fn conv_row<S: Simd, const P: usize, const V: usize>(
 }
 
 /// One layer: `inp` is `s x s x cin` (HWC); writes `s' x s' x cout` into `out`, returns `s'`.
+/// With `keep` (training), a pooled layer records which of the four inputs of each pool
+/// window was its maximum (0 to 3, row by row, as floats), `[block][py][px] -> [f32; L]`,
+/// for the backward pass.
 #[inline(always)]
-fn layer<S: Simd, const P: usize, const V: usize>(
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn layer<S: Simd, const P: usize, const V: usize>(
     simd: S,
     l: &Layer,
     inp: &[f32],
     s: usize,
     out: &mut [f32],
     rows: &mut [[f32; L]],
+    mut keep: Option<&mut [[f32; L]]>,
 ) -> usize {
     let o = s - l.k + 1;
     let cout = l.cout;
-    let (r0, r1) = rows.split_at_mut(o);
-    let r1 = &mut r1[..o];
+    let (r0s, r1s) = rows.split_at_mut(o);
+    let r1s = &mut r1s[..o];
     let mut m = [0.0f32; L];
-    let act = |v: [S::f32s; V]| -> [S::f32s; V] {
-        if l.tanh {
-            v.map(|x| tanh_simd(simd, x))
-        } else {
-            v
-        }
-    };
+    let (zero, one) = (simd.splat_f32s(0.0), simd.splat_f32s(1.0));
+    let (two, three) = (simd.splat_f32s(2.0), simd.splat_f32s(3.0));
     for (bi, blk) in l.blocks.iter().enumerate() {
         let c0 = bi * L;
         let nc = L.min(cout - c0);
         if l.pool {
             let p = o / 2;
             for py in 0..p {
-                conv_row::<S, P, V>(simd, inp, s, o, l, blk, 2 * py, r0);
-                conv_row::<S, P, V>(simd, inp, s, o, l, blk, 2 * py + 1, r1);
+                conv_row::<S, P, V>(simd, inp, s, o, l, blk, 2 * py, r0s);
+                conv_row::<S, P, V>(simd, inp, s, o, l, blk, 2 * py + 1, r1s);
                 for px in 0..p {
-                    let [a, b] = [&r0[2 * px], &r0[2 * px + 1]].map(load::<S, V>);
-                    let [c, d] = [&r1[2 * px], &r1[2 * px + 1]].map(load::<S, V>);
-                    let mx: [S::f32s; V] = std::array::from_fn(|v| {
-                        simd.max_f32s(simd.max_f32s(a[v], b[v]), simd.max_f32s(c[v], d[v]))
-                    });
-                    store::<S, V>(&mut m, &act(mx));
+                    let a = load::<S, V>(&r0s[2 * px]);
+                    let b = load::<S, V>(&r0s[2 * px + 1]);
+                    let c = load::<S, V>(&r1s[2 * px]);
+                    let d = load::<S, V>(&r1s[2 * px + 1]);
+                    let mut mx = a;
+                    for v in 0..V {
+                        mx[v] = simd.max_f32s(simd.max_f32s(a[v], b[v]), simd.max_f32s(c[v], d[v]));
+                    }
+                    if let Some(z) = keep.as_deref_mut() {
+                        // Which of the four was the maximum (the first of equal values).
+                        let mut idx = mx;
+                        for v in 0..V {
+                            let mut i = three;
+                            i = simd.select_f32s(simd.equal_f32s(c[v], mx[v]), two, i);
+                            i = simd.select_f32s(simd.equal_f32s(b[v], mx[v]), one, i);
+                            i = simd.select_f32s(simd.equal_f32s(a[v], mx[v]), zero, i);
+                            idx[v] = i;
+                        }
+                        store::<S, V>(&mut z[(bi * p + py) * p + px], &idx);
+                    }
+                    act::<S, V>(simd, l.tanh, &mut m, &mut mx);
                     out[(py * p + px) * cout + c0..][..nc].copy_from_slice(&m[..nc]);
                 }
             }
         } else {
             for oy in 0..o {
-                conv_row::<S, P, V>(simd, inp, s, o, l, blk, oy, r0);
+                conv_row::<S, P, V>(simd, inp, s, o, l, blk, oy, r0s);
                 for ox in 0..o {
-                    store::<S, V>(&mut m, &act(load::<S, V>(&r0[ox])));
+                    act::<S, V>(simd, l.tanh, &mut m, &mut load::<S, V>(&r0s[ox]));
                     out[(oy * o + ox) * cout + c0..][..nc].copy_from_slice(&m[..nc]);
                 }
             }
         }
     }
     if l.pool { o / 2 } else { o }
+}
+
+/// tanh (if `tanh`) of `v`, stored into `m`. A function, not a closure or `array::map`: a
+/// closure body is compiled without the target features of the `pulp` dispatch around it, so
+/// the vector operations inside would become calls (measured: 15 % of a training forward pass).
+#[inline(always)]
+fn act<S: Simd, const V: usize>(simd: S, tanh: bool, m: &mut [f32; L], v: &mut [S::f32s; V]) {
+    if tanh {
+        for x in v.iter_mut() {
+            *x = tanh_simd(simd, *x);
+        }
+    }
+    store::<S, V>(m, v);
 }
 
 // Eigen's `ptanh_float` coefficients (see [`tanh_approx`]).
@@ -452,7 +647,7 @@ const TINY: f32 = 4e-4;
 
 /// [`tanh_approx`] on a vector, the same operations in the same order.
 #[inline(always)]
-fn tanh_simd<S: Simd>(simd: S, x: S::f32s) -> S::f32s {
+pub(crate) fn tanh_simd<S: Simd>(simd: S, x: S::f32s) -> S::f32s {
     let k = |v: f32| simd.splat_f32s(v);
     let c = simd.min_f32s(simd.max_f32s(x, k(-CLAMP)), k(CLAMP));
     let x2 = simd.mul_f32s(c, c);

@@ -31,6 +31,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::backend::BackendKind;
 use crate::data::{self, AugmentConfig, CropStore, PairSampler, Source};
+use crate::fasttrain::{Example, Sgd, Trainee};
+use crate::infer::{Engine, FastNet, Params};
 use crate::model::{HeadPoseNet, HeadPoseNetConfig};
 use crate::plot::{Panel, Series, save_panels};
 use crate::preprocess::INPUT_SIZE;
@@ -171,9 +173,17 @@ pub struct RunInfo {
     /// `predict --center-px` adds to the depth it measures.
     pub center_offset_mm: f32,
     pub backend: String,
+    /// What computed the training steps: `fast` (the CPU training engine, [`crate::fasttrain`])
+    /// or `burn` (burn's autodiff on `backend`). Runs from before the fast engine used burn.
+    #[serde(default = "burn_engine")]
+    pub engine: String,
     pub burn_version: String,
     pub preprocessing: String,
     pub output_scale: String,
+}
+
+fn burn_engine() -> String {
+    "burn".into()
 }
 
 /// Options of a run that are not part of its configuration.
@@ -191,6 +201,10 @@ pub struct TrainOptions {
     pub skip_corrupt: bool,
     pub out: PathBuf,
     pub backend: BackendKind,
+    /// What computes the training steps; `None` = the default for the backend
+    /// ([`crate::eval::default_engine`]: the fast CPU engine on flex, burn on GPUs). A run
+    /// resumes only with the engine it started with (the optimiser state differs).
+    pub engine: Option<Engine>,
     pub progress: bool,
     /// Stop after this many epochs *in this invocation* (as an interruption would); the run
     /// resumes when started again.
@@ -207,6 +221,8 @@ pub const MODEL_CONFIG: &str = "model.json";
 pub const BEST: &str = "best.bpk";
 pub const LAST: &str = "last.bpk";
 pub const LAST_OPTIM: &str = "last-optim.bpk";
+/// The fast engine's optimiser state: SGD's velocity, stored as a network record.
+pub const LAST_VELOCITY: &str = "last-velocity.bpk";
 pub const LOG: &str = "log.json";
 pub const RUN_INFO: &str = "run.json";
 pub const CURVES: &str = "curves.png";
@@ -234,35 +250,217 @@ pub fn batch_tensor(inputs: Vec<f32>, n: usize, device: &Device) -> Tensor<4> {
     )
 }
 
-fn targets(store: &CropStore, idx: &[usize], scale: f64, device: &Device) -> Tensor<2> {
-    let mut v = Vec::with_capacity(idx.len() * 3);
-    for &i in idx {
-        v.extend(
-            store.meta[i]
-                .angles
-                .iter()
-                .map(|a| (*a as f64 / scale) as f32),
-        );
-    }
-    Tensor::from_data(TensorData::new(v, [idx.len(), 3]), device)
-}
-
-fn augmented(
-    store: &CropStore,
-    idx: &[usize],
-    aug: &AugmentConfig,
-    seed: u64,
-    device: &Device,
-) -> Tensor<4> {
-    let inputs: Vec<f32> = idx
-        .par_iter()
+/// Augmented network inputs of frames `idx` (`idx.len() x 64 x 64`), each frame's augmentation
+/// seeded by `seed` and its place in the batch.
+fn augmented(store: &CropStore, idx: &[usize], aug: &AugmentConfig, seed: u64) -> Vec<f32> {
+    idx.par_iter()
         .enumerate()
         .flat_map_iter(|(k, &i)| {
             let mut rng = ChaCha8Rng::seed_from_u64(seed ^ (k as u64).wrapping_mul(0x9E37_79B9));
             data::augment(&store.crop(i), aug, &mut rng)
         })
-        .collect();
-    batch_tensor(inputs, idx.len(), device)
+        .collect()
+}
+
+/// Scaled target angles of frames `idx`.
+fn target_rows(store: &CropStore, idx: &[usize], scale: f64) -> Vec<[f32; 3]> {
+    idx.iter()
+        .map(|&i| store.meta[i].angles.map(|a| (a as f64 / scale) as f32))
+        .collect()
+}
+
+/// [`predict_frames`] on the fast CPU engine.
+pub fn predict_frames_fast(
+    net: &FastNet,
+    cfg: &HeadPoseNetConfig,
+    store: &CropStore,
+    idx: &[usize],
+) -> Vec<[f64; 3]> {
+    let mut out = Vec::with_capacity(idx.len());
+    for chunk in idx.chunks(256) {
+        let inputs: Vec<f32> = chunk
+            .par_iter()
+            .flat_map_iter(|&i| store.input(i))
+            .collect();
+        out.extend(
+            net.forward_batch(&inputs)
+                .into_iter()
+                .map(|r| r.map(|v| v as f64 * cfg.angle_scale_deg)),
+        );
+    }
+    out
+}
+
+/// What takes the training steps: burn's autodiff and optimiser, or the fast CPU engine.
+enum Learner {
+    Burn {
+        net: HeadPoseNet,
+        optim: burn::optim::ModuleOptimizer,
+        /// The autodiff device the network trains on, and the plain one it validates on.
+        ad: Device,
+        device: Device,
+    },
+    Fast {
+        t: Trainee,
+        sgd: Sgd,
+        velocity: Option<Params>,
+        /// A network of the run's architecture to write the parameters into for saving.
+        template: HeadPoseNet,
+    },
+}
+
+impl Learner {
+    /// One step on anchors `a` (and partners `p` in Siamese mode): returns the summed loss.
+    #[allow(clippy::too_many_arguments)]
+    fn step(
+        &mut self,
+        cfg: &TrainConfig,
+        store: &CropStore,
+        a: &[usize],
+        p: Option<&[usize]>,
+        seed: u64,
+        lr: f64,
+        mut check: impl FnMut(f64) -> Result<()>,
+    ) -> Result<()> {
+        let scale = cfg.model.angle_scale_deg;
+        let n = a.len();
+        let x1 = augmented(store, a, &cfg.augment, seed);
+        let x2 = p.map(|p| augmented(store, p, &cfg.augment, seed ^ 0xABCD_EF01));
+        let t1 = target_rows(store, a, scale);
+        let t2 = p.map(|p| target_rows(store, p, scale));
+        let loss_scale = match cfg.loss_reduction {
+            LossReduction::Sum => 1.0,
+            LossReduction::Mean => 1.0 / n as f32,
+        };
+        match self {
+            Learner::Fast {
+                t, sgd, velocity, ..
+            } => {
+                let px = INPUT_SIZE * INPUT_SIZE;
+                let e1: Vec<Example<'_>> = x1.chunks_exact(px).zip(t1.iter().copied()).collect();
+                let e2: Option<Vec<Example<'_>>> = match (&x2, &t2) {
+                    (Some(x), Some(y)) => Some(x.chunks_exact(px).zip(y.iter().copied()).collect()),
+                    _ => None,
+                };
+                let (g, loss) = t.gradients(&e1, e2.as_deref(), loss_scale);
+                check(loss.total)?;
+                t.step(sgd, lr as f32, g, velocity);
+                Ok(())
+            }
+            Learner::Burn { net, optim, ad, .. } => {
+                let device = &*ad;
+                let tensor = |t: &[[f32; 3]]| {
+                    Tensor::<2>::from_data(
+                        TensorData::new(t.iter().flatten().copied().collect(), [t.len(), 3]),
+                        device,
+                    )
+                };
+                let (tt1, tt2) = (tensor(&t1), t2.as_deref().map(tensor));
+                let y1 = net.forward(batch_tensor(x1, n, device));
+                let d1 = y1.clone() - tt1.clone();
+                let mut loss = (d1.clone() * d1).sum();
+                if let (Some(x2), Some(tt2)) = (x2, tt2) {
+                    let y2 = net.forward(batch_tensor(x2, n, device));
+                    let d2 = y2.clone() - tt2.clone();
+                    let ds = (y1 - y2) - (tt1 - tt2);
+                    loss = loss + (d2.clone() * d2).sum() + (ds.clone() * ds).sum();
+                }
+                let lv: f32 = loss.clone().into_scalar::<f32>();
+                check(lv as f64)?;
+                let loss = loss.mul_scalar(loss_scale);
+                let grads = GradientsParams::from_grads(loss.backward(), &*net);
+                let old = std::mem::replace(net, net.clone());
+                *net = optim.step(lr, old, grads);
+                Ok(())
+            }
+        }
+    }
+
+    /// Validation predictions (degrees) of frames `idx`.
+    fn predict(
+        &self,
+        cfg: &HeadPoseNetConfig,
+        store: &CropStore,
+        idx: &[usize],
+    ) -> Result<Vec<[f64; 3]>> {
+        match self {
+            Learner::Fast { t, .. } => Ok(predict_frames_fast(t.engine(), cfg, store, idx)),
+            Learner::Burn { net, device, .. } => {
+                predict_frames(&net.valid(), cfg, store, idx, device, None)
+            }
+        }
+    }
+
+    /// The weights as a burn network (for saving).
+    fn weights(&self) -> HeadPoseNet {
+        match self {
+            Learner::Fast { t, template, .. } => t.params.to_burn(template.clone()),
+            Learner::Burn { net, .. } => net.valid(),
+        }
+    }
+
+    /// Optimiser state into the run folder (beside last.bpk).
+    fn save_state(&self, out: &Path) -> Result<()> {
+        match self {
+            Learner::Fast {
+                velocity, template, ..
+            } => match velocity {
+                Some(v) => save_module(v.to_burn(template.clone()), &out.join(LAST_VELOCITY)),
+                None => Ok(()),
+            },
+            Learner::Burn { optim, .. } => {
+                let tmp = out.join("last-optim.bpk.tmp");
+                optim
+                    .save(&tmp)
+                    .map_err(|e| anyhow::anyhow!("{e}"))
+                    .with_context(|| format!("saving optimiser state {}", tmp.display()))?;
+                std::fs::rename(&tmp, out.join(LAST_OPTIM))?;
+                Ok(())
+            }
+        }
+    }
+
+    /// Resume: the last epoch's weights and optimiser state.
+    fn load_last(self, out: &Path, model: &HeadPoseNetConfig) -> Result<Self> {
+        let load = |net: HeadPoseNet, f: &str| -> Result<HeadPoseNet> {
+            net.try_load_file(out.join(f))
+                .map_err(|e| anyhow::anyhow!("{e}"))
+                .with_context(|| format!("resuming from {}", out.join(f).display()))
+        };
+        Ok(match self {
+            Learner::Burn {
+                net,
+                optim,
+                ad,
+                device,
+            } => Learner::Burn {
+                net: load(net, LAST)?,
+                optim: optim
+                    .load(out.join(LAST_OPTIM))
+                    .map_err(|e| anyhow::anyhow!("{e}"))
+                    .with_context(|| format!("resuming from {}", out.join(LAST_OPTIM).display()))?,
+                ad,
+                device,
+            },
+            Learner::Fast { sgd, template, .. } => {
+                let params = Params::from_burn(&load(template.clone(), LAST)?, model)?;
+                let velocity = if out.join(LAST_VELOCITY).is_file() {
+                    Some(Params::from_burn(
+                        &load(template.clone(), LAST_VELOCITY)?,
+                        model,
+                    )?)
+                } else {
+                    None
+                };
+                Learner::Fast {
+                    t: Trainee::new(params)?,
+                    sgd,
+                    velocity,
+                    template,
+                }
+            }
+        })
+    }
 }
 
 /// Predicted angles (degrees: pitch, yaw, roll) of frames `idx` without augmentation.
@@ -347,8 +545,22 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
     // The device first: a backend that cannot start (no GPU adapter) fails before any file is
     // written.
     let device = opts.backend.device()?;
+    let engine = opts
+        .engine
+        .unwrap_or_else(|| crate::eval::default_engine(opts.backend));
+    if engine == Engine::Fast && opts.backend != BackendKind::Flex {
+        bail!(
+            "--engine fast is the CPU training engine: use it with --backend flex, or train with \
+             --engine burn on {}",
+            opts.backend.name()
+        );
+    }
     if opts.progress {
-        eprintln!("backend: {}", opts.backend.describe(&device));
+        eprintln!(
+            "backend: {}; training engine: {}",
+            opts.backend.describe(&device),
+            engine.name()
+        );
     }
     let out = &opts.out;
     std::fs::create_dir_all(out)
@@ -373,6 +585,16 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
         }
         if let Ok(b) = std::fs::read(out.join(RUN_INFO)) {
             let info: RunInfo = serde_json::from_slice(&b).context("reading run.json")?;
+            if info.engine != engine.name() {
+                bail!(
+                    "{} was trained with --engine {}: rerun with --engine {} to resume it (the \
+                     optimiser state of one engine does not carry over to the other), or choose \
+                     another --out",
+                    out.display(),
+                    info.engine,
+                    info.engine
+                );
+            }
             if info.data != data_abs {
                 bail!(
                     "{} was trained on {:?}, not on {:?}: rerun with the same --data to resume, or \
@@ -423,6 +645,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
         val_identities: val_ids,
         center_offset_mm: store.median_center_offset(),
         backend: opts.backend.name().into(),
+        engine: engine.name().into(),
         burn_version: "0.22.1".into(),
         preprocessing: "crop w = fx R / Z, h = fy R / Z around the head centre pixel, R = 300 mm; \
                         depth - Z clipped to +-150 mm; 64x64 area average over measured pixels; \
@@ -441,19 +664,34 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
     if let Some(init) = &opts.init {
         net = load_init(net, &cfg.model, init)?;
     }
-    let sgd = SgdConfig::new()
-        .with_momentum(Some(
-            MomentumConfig::new()
-                .with_momentum(cfg.momentum)
-                .with_dampening(cfg.dampening)
-                .with_nesterov(false),
-        ))
-        .with_weight_decay(Some(WeightDecayConfig::new(cfg.weight_decay as f32)))
-        .with_gradient_clipping(
-            cfg.grad_clip_norm
-                .map(|n| GradientClippingConfig::Norm(n as f32)),
-        );
-    let mut optim = sgd.init();
+    let mut learner = match engine {
+        Engine::Fast => Learner::Fast {
+            t: Trainee::new(Params::from_burn(&net, &cfg.model)?)?,
+            sgd: Sgd::from_config(cfg),
+            velocity: None,
+            template: cfg.model.init(&device),
+        },
+        Engine::Burn => {
+            let sgd = SgdConfig::new()
+                .with_momentum(Some(
+                    MomentumConfig::new()
+                        .with_momentum(cfg.momentum)
+                        .with_dampening(cfg.dampening)
+                        .with_nesterov(false),
+                ))
+                .with_weight_decay(Some(WeightDecayConfig::new(cfg.weight_decay as f32)))
+                .with_gradient_clipping(
+                    cfg.grad_clip_norm
+                        .map(|n| GradientClippingConfig::Norm(n as f32)),
+                );
+            Learner::Burn {
+                net,
+                optim: sgd.init(),
+                ad: ad.clone(),
+                device: device.clone(),
+            }
+        }
+    };
     let start_epoch = log.epochs.len();
     if start_epoch > 0 {
         if start_epoch >= cfg.epochs {
@@ -467,20 +705,12 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
             }
             return Ok(TrainOutcome { log, info });
         }
-        net = net
-            .try_load_file(out.join(LAST))
-            .map_err(|e| anyhow::anyhow!("{e}"))
-            .with_context(|| format!("resuming from {}", out.join(LAST).display()))?;
-        optim = optim
-            .load(out.join(LAST_OPTIM))
-            .map_err(|e| anyhow::anyhow!("{e}"))
-            .with_context(|| format!("resuming from {}", out.join(LAST_OPTIM).display()))?;
+        learner = learner.load_last(out, &cfg.model)?;
         if opts.progress {
             eprintln!("resuming {} after epoch {start_epoch}", out.display());
         }
     }
 
-    let scale = cfg.model.angle_scale_deg;
     let train_angles: Vec<[f32; 3]> = train_idx.iter().map(|&i| store.meta[i].angles).collect();
     let mut sampler = PairSampler::new(train_angles, cfg.min_pair_diff_deg as f32);
     let bs = cfg.batch_size;
@@ -526,43 +756,23 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
         for (b, (a, p)) in batches.iter().enumerate() {
             lr = cfg.lr_at((epoch as f64 + b as f64 / nb as f64) / cfg.epochs as f64);
             let seed = rng.next_u64_compat();
-            let x1 = augmented(&store, a, &cfg.augment, seed, &ad);
-            let t1 = targets(&store, a, scale, &ad);
-            let y1 = net.forward(x1);
-            let d1 = y1.clone() - t1.clone();
-            let mut loss = (d1.clone() * d1).sum();
-            if let Some(p) = p {
-                let x2 = augmented(&store, p, &cfg.augment, seed ^ 0xABCD_EF01, &ad);
-                let t2 = targets(&store, p, scale, &ad);
-                let y2 = net.forward(x2);
-                let d2 = y2.clone() - t2.clone();
-                let ds = (y1 - y2) - (t1 - t2);
-                loss = loss + (d2.clone() * d2).sum() + (ds.clone() * ds).sum();
-                images += 2 * a.len();
-            } else {
-                images += a.len();
-            }
             let n = a.len();
-            let loss = match cfg.loss_reduction {
-                LossReduction::Sum => loss,
-                LossReduction::Mean => loss.div_scalar(n as f32),
-            };
-            let lv: f32 = loss.clone().into_scalar::<f32>();
-            let per_sample = match cfg.loss_reduction {
-                LossReduction::Sum => lv as f64 / n as f64,
-                LossReduction::Mean => lv as f64,
-            };
-            if !per_sample.is_finite() {
-                bail!(
-                    "the loss diverged (non-finite) at epoch {} step {b}, lr {lr:.4}: lower \
-                     --lr-start, use --loss-reduction mean, or clip gradients (--grad-clip)",
-                    epoch + 1
-                );
-            }
+            images += if p.is_some() { 2 * n } else { n };
+            let mut per_sample = 0.0;
+            learner.step(cfg, &store, a, p.as_deref(), seed, lr, |total| {
+                per_sample = total / n as f64;
+                if per_sample.is_finite() {
+                    Ok(())
+                } else {
+                    bail!(
+                        "the loss diverged (non-finite) at epoch {} step {b}, lr {lr:.4}: lower \
+                         --lr-start, use --loss-reduction mean, or clip gradients (--grad-clip)",
+                        epoch + 1
+                    )
+                }
+            })?;
             loss_sum += per_sample * n as f64;
             loss_n += n;
-            let grads = GradientsParams::from_grads(loss.backward(), &net);
-            net = optim.step(lr, net, grads);
             pb.inc(1);
             if b % 4 == 0 {
                 pb.set_message(format!(
@@ -576,8 +786,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
         pb.finish_and_clear();
 
         // Validation on held-out identities, without augmentation.
-        let valid = net.valid();
-        let pred = predict_frames(&valid, &cfg.model, &store, &val_idx, &device, None)?;
+        let pred = learner.predict(&cfg.model, &store, &val_idx)?;
         let m = mae(&pred, &store, &val_idx);
         let mean = (m[0] + m[1] + m[2]) / 3.0;
         let entry = EpochLog {
@@ -607,18 +816,14 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
         }
         // Checkpoint: best first, then last + optimiser, then the log that marks the epoch done.
         let best = log.best_val_mae_mean_deg.is_none_or(|b| mean < b);
+        let weights = learner.weights();
         if best {
-            save_module(valid.clone(), &out.join(BEST))?;
+            save_module(weights.clone(), &out.join(BEST))?;
             log.best_epoch = Some(epoch + 1);
             log.best_val_mae_mean_deg = Some(mean);
         }
-        save_module(net.clone(), &out.join(LAST))?;
-        let tmp = out.join("last-optim.bpk.tmp");
-        optim
-            .save(&tmp)
-            .map_err(|e| anyhow::anyhow!("{e}"))
-            .with_context(|| format!("saving optimiser state {}", tmp.display()))?;
-        std::fs::rename(&tmp, out.join(LAST_OPTIM))?;
+        save_module(weights, &out.join(LAST))?;
+        learner.save_state(out)?;
         log.epochs.push(entry);
         write_json(&out.join(LOG), &log)?;
         plot_curves(&out.join(CURVES), &log)?;

@@ -3,6 +3,7 @@
 
 use headpose_train::data::AugmentConfig;
 use headpose_train::eval::{evaluate, load_trained};
+use headpose_train::infer::Engine;
 use headpose_train::synth::{SynthSpec, write_dataset};
 use headpose_train::train::{TrainOptions, train};
 use headpose_train::{BackendKind, TrainConfig};
@@ -61,7 +62,7 @@ fn short_training_learns_and_resumes() {
     for f in [
         "best.bpk",
         "last.bpk",
-        "last-optim.bpk",
+        "last-velocity.bpk",
         "log.json",
         "curves.png",
         "model.json",
@@ -97,4 +98,73 @@ fn short_training_learns_and_resumes() {
         ours < 0.7 * base,
         "held-out MAE sum {ours:.2} does not beat the mean pose {base:.2}"
     );
+}
+
+/// The fast CPU engine (the default on flex) and burn's autodiff take the same steps: on the
+/// same data, seed and schedule their losses and validation errors agree closely, and a run
+/// refuses to resume with the other engine.
+#[test]
+fn fast_and_burn_engines_train_alike() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    std::fs::create_dir_all(&data).unwrap();
+    write_dataset(
+        &data,
+        &SynthSpec {
+            frames: 96,
+            identities: 4,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let cfg = TrainConfig::new()
+        .with_epochs(2)
+        .with_batch_size(16)
+        .with_lr_start(0.05)
+        .with_lr_end(0.01)
+        .with_val_fraction(0.25);
+    let run = |engine: Engine, name: &str| {
+        let opts = TrainOptions {
+            data: vec![data.clone().into()],
+            out: tmp.path().join(name),
+            backend: BackendKind::Flex,
+            engine: Some(engine),
+            progress: false,
+            ..TrainOptions::default()
+        };
+        (train(&cfg, &opts).unwrap(), opts)
+    };
+    let (fast, fast_opts) = run(Engine::Fast, "fast");
+    let (burn, _) = run(Engine::Burn, "burn");
+    assert_eq!(fast.info.engine, "fast");
+    assert_eq!(burn.info.engine, "burn");
+    for (f, b) in fast.log.epochs.iter().zip(&burn.log.epochs) {
+        let rel = (f.train_loss - b.train_loss).abs() / b.train_loss;
+        assert!(
+            rel < 0.02,
+            "epoch {}: loss {} vs {}",
+            f.epoch,
+            f.train_loss,
+            b.train_loss
+        );
+        for k in 0..3 {
+            let d = (f.val_mae_deg[k] - b.val_mae_deg[k]).abs();
+            assert!(
+                d < 0.1 + 0.02 * b.val_mae_deg[k],
+                "epoch {}: MAE {:?} vs {:?}",
+                f.epoch,
+                f.val_mae_deg,
+                b.val_mae_deg
+            );
+        }
+    }
+    assert!(fast_opts.out.join("last-velocity.bpk").is_file());
+    // Resuming the fast run with burn's engine is refused with a message naming the engine.
+    let more = cfg.clone();
+    let opts = TrainOptions {
+        engine: Some(Engine::Burn),
+        ..fast_opts
+    };
+    let err = train(&more, &opts).err().expect("must refuse").to_string();
+    assert!(err.contains("--engine fast"), "{err}");
 }

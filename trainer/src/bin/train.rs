@@ -7,6 +7,7 @@ use anyhow::{Context, Result, bail};
 use clap::Parser;
 use headpose_realdata::biwi::{self, BiwiDataset, validation_split};
 use headpose_train::data::{AugmentConfig, Source};
+use headpose_train::infer::Engine;
 use headpose_train::train::{LossReduction, LrSchedule, TrainOptions, TrainOutcome, train};
 use headpose_train::{BackendKind, HeadPoseNetConfig, TrainConfig};
 
@@ -87,6 +88,12 @@ struct Args {
     no_augment: bool,
     #[arg(long, value_enum, default_value_t = BackendKind::Flex)]
     backend: BackendKind,
+    /// What computes the training steps: `fast` (the hand-written CPU forward and backward of
+    /// `headpose_train::fasttrain`, the default with `--backend flex`: burn's gradients, ~4x
+    /// faster) or `burn` (burn's autodiff on --backend, the default on GPU backends). A run
+    /// resumes only with the engine it started with.
+    #[arg(long, value_enum)]
+    engine: Option<Engine>,
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -134,6 +141,7 @@ fn run(a: Args) -> Result<()> {
     let base = TrainOptions {
         out: a.out.clone(),
         backend: a.backend,
+        engine: a.engine,
         progress: !a.quiet,
         stop_after: a.stop_after,
         skip_corrupt: a.skip_corrupt,

@@ -1,0 +1,791 @@
+//! The CPU training engine: forward and backward passes of [`crate::model::HeadPoseNet`]
+//! written out by hand on the fast inference engine's layout ([`crate::infer`]), and the same
+//! SGD step as `train`'s burn optimiser (per-tensor gradient-norm clipping, then weight decay,
+//! then momentum without dampening).
+//!
+//! Why: burn's flex autodiff trains this small network at 0.36-0.41x PyTorch's CPU speed
+//! (BENCHMARKS.md), most of it spent outside the arithmetic. Here one sample (or one Siamese
+//! pair) runs forward and backward on one thread, keeping its activations in cache:
+//! - the forward pass is the inference engine's, keeping each layer's output and, for the
+//!   pooled layers, the convolution outputs before the pool;
+//! - a pooled layer's output gradient reaches exactly one convolution output per pool window
+//!   and channel (its maximum, recorded by the forward pass), so its weight and input
+//!   gradients need a quarter of a dense backward's work: for each channel and kernel row, a
+//!   sum of input window rows weighted by those gradients, accumulated in registers
+//!   ([`gather`]); for each input window, a weighted sum of kernel rows;
+//! - a batch is cut into a fixed number of chunks whose gradients are summed in order, so a
+//!   step gives the same result whatever the thread count.
+//!
+//! Gradients are checked against burn's autodiff on the same weights and inputs (tests below).
+
+use pulp::Simd;
+use rayon::prelude::*;
+
+use crate::infer::{FastNet, L, Params, layer};
+
+/// What the forward pass of one sample keeps for its backward pass.
+#[derive(Debug, Clone, Default)]
+pub struct Tape {
+    /// The input, padded (the backward pass loads whole vectors past a row's end).
+    input: Vec<f32>,
+    /// Output of each layer (channels last, padded).
+    acts: Vec<Vec<f32>>,
+    /// Pooled layers: which input of each pool window was the maximum, `[block][py][px]`.
+    argmax: Vec<Vec<[f32; L]>>,
+}
+
+/// Scratch memory of one worker thread, shared by the samples it runs.
+#[derive(Debug, Clone, Default)]
+pub struct Work {
+    rows: Vec<[f32; L]>,
+    /// Gradients with respect to a layer's output and its input.
+    da: Vec<f32>,
+    dx: Vec<f32>,
+    /// Per output value of the layer being differentiated: gradient and source convolution
+    /// output (see `output_grads`).
+    gq: Vec<f32>,
+    sq: Vec<u32>,
+    /// Terms of one [`gather`].
+    terms: Vec<(f32, u32)>,
+}
+
+impl Tape {
+    fn fit(&mut self, net: &FastNet, sizes: &[[usize; 3]]) {
+        let n = net.layers.len();
+        if self.acts.len() != n {
+            self.acts = vec![Vec::new(); n];
+            self.argmax = vec![Vec::new(); n];
+        }
+        self.input
+            .resize(net.input_size * net.input_size + PAD, 0.0);
+        for (i, (l, [_, _, so])) in net.layers.iter().zip(sizes).enumerate() {
+            self.acts[i].resize(so * so * l.cout + PAD, 0.0);
+            if l.pool {
+                self.argmax[i].resize(l.cout.div_ceil(L) * so * so, [0.0; L]);
+            }
+        }
+    }
+}
+
+impl Work {
+    fn fit(&mut self, net: &FastNet, sizes: &[[usize; 3]]) {
+        let (mut max_grad, mut max_out) = (0, 0);
+        for (l, [si, _, so]) in net.layers.iter().zip(sizes) {
+            max_out = max_out.max(so * so * l.cout);
+            max_grad = max_grad.max(so * so * l.cout).max(si * si * l.cin);
+        }
+        self.rows.resize(net.max_row, [0.0; L]);
+        self.da.resize(max_grad, 0.0);
+        self.dx.resize(max_grad, 0.0);
+        self.gq.resize(max_out, 0.0);
+        self.sq.resize(max_out, 0);
+    }
+}
+
+/// The network being trained: its parameters and the inference engine built from them.
+#[derive(Debug, Clone)]
+pub struct Trainee {
+    pub params: Params,
+    net: FastNet,
+    sizes: Vec<[usize; 3]>,
+    /// The weights with [`PAD`] zeros after each layer's (read by the backward pass).
+    wpad: Vec<Vec<f32>>,
+}
+
+/// Squared-error losses of one step (summed over the batch, not divided).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StepLoss {
+    /// `sum L_cnn1 + L_cnn2 + L_siam` (Siamese) or `sum L_cnn` (single), over the batch.
+    pub total: f64,
+}
+
+/// One training example: a network input (`input_len()` floats) and its target (scaled
+/// angles).
+pub type Example<'a> = (&'a [f32], [f32; 3]);
+
+impl Trainee {
+    pub fn new(params: Params) -> anyhow::Result<Self> {
+        let net = FastNet::from_params(&params)?;
+        let sizes = params.sizes()?;
+        let mut t = Trainee {
+            params,
+            net,
+            sizes,
+            wpad: Vec::new(),
+        };
+        t.pad_weights();
+        Ok(t)
+    }
+
+    fn pad_weights(&mut self) {
+        self.wpad = self
+            .params
+            .w
+            .iter()
+            .map(|w| {
+                let mut v = Vec::with_capacity(w.len() + PAD);
+                v.extend_from_slice(w);
+                v.resize(w.len() + PAD, 0.0);
+                v
+            })
+            .collect();
+    }
+
+    /// The inference engine for the current parameters (validation).
+    pub fn engine(&self) -> &FastNet {
+        &self.net
+    }
+
+    /// Forward pass of one input, keeping what the backward pass needs in `tape`.
+    pub fn forward(&self, input: &[f32], tape: &mut Tape, work: &mut Work) -> [f32; 3] {
+        assert_eq!(input.len(), self.net.input_len(), "input size");
+        tape.fit(&self.net, &self.sizes);
+        work.fit(&self.net, &self.sizes);
+        tape.input[..input.len()].copy_from_slice(input);
+        pulp::Arch::new().dispatch(Fwd {
+            net: &self.net,
+            tape,
+            rows: &mut work.rows,
+        })
+    }
+
+    /// Backward pass of the input whose forward pass is in `tape`: adds the gradient of the
+    /// loss with respect to every parameter into `grads`, given `dy`, the loss's gradient
+    /// with respect to the three outputs.
+    pub fn backward(&self, tape: &Tape, work: &mut Work, dy: [f32; 3], grads: &mut Params) {
+        work.fit(&self.net, &self.sizes);
+        pulp::Arch::new().dispatch(Bwd {
+            t: self,
+            tape,
+            work,
+            dy,
+            grads,
+        })
+    }
+
+    /// Gradient of the batch loss (`a` alone, or Siamese pairs `a[i]`, `b[i]`) with respect to
+    /// every parameter, the loss multiplied by `scale` (1 / batch size for a mean), and the
+    /// unscaled loss. Runs the batch in [`CHUNKS`] chunks in the current rayon pool, summed in
+    /// order (deterministic whatever the thread count).
+    pub fn gradients(
+        &self,
+        a: &[Example<'_>],
+        b: Option<&[Example<'_>]>,
+        scale: f32,
+    ) -> (Params, StepLoss) {
+        if let Some(b) = b {
+            assert_eq!(a.len(), b.len(), "pairs");
+        }
+        let n = a.len();
+        let chunk = n.div_ceil(CHUNKS).max(1);
+        let parts: Vec<(Params, f64)> = (0..n.div_ceil(chunk))
+            .into_par_iter()
+            .map_init(
+                || (Tape::default(), Tape::default(), Work::default()),
+                |(t1, t2, w), c| {
+                    let mut g = self.params.zeros_like();
+                    let mut loss = 0.0f64;
+                    for i in c * chunk..((c + 1) * chunk).min(n) {
+                        let (x1, y1) = a[i];
+                        let f1 = self.forward(x1, t1, w);
+                        let d1: [f32; 3] = std::array::from_fn(|k| f1[k] - y1[k]);
+                        match b {
+                            None => {
+                                loss += d1.iter().map(|d| (d * d) as f64).sum::<f64>();
+                                self.backward(t1, w, d1.map(|d| 2.0 * scale * d), &mut g);
+                            }
+                            Some(b) => {
+                                let (x2, y2) = b[i];
+                                let f2 = self.forward(x2, t2, w);
+                                let d2: [f32; 3] = std::array::from_fn(|k| f2[k] - y2[k]);
+                                // L_siam's residual: (f1 - f2) - (y1 - y2).
+                                let ds: [f32; 3] = std::array::from_fn(|k| d1[k] - d2[k]);
+                                loss += (0..3)
+                                    .map(|k| (d1[k] * d1[k] + d2[k] * d2[k] + ds[k] * ds[k]) as f64)
+                                    .sum::<f64>();
+                                let g1 = std::array::from_fn(|k| 2.0 * scale * (d1[k] + ds[k]));
+                                let g2 = std::array::from_fn(|k| 2.0 * scale * (d2[k] - ds[k]));
+                                self.backward(t1, w, g1, &mut g);
+                                self.backward(t2, w, g2, &mut g);
+                            }
+                        }
+                    }
+                    (g, loss)
+                },
+            )
+            .collect();
+        let mut it = parts.into_iter();
+        let (mut g, mut loss) = it.next().unwrap_or_else(|| (self.params.zeros_like(), 0.0));
+        for (p, l) in it {
+            for (dst, src) in g.tensors_mut().zip(p.tensors()) {
+                for (d, s) in dst.iter_mut().zip(src) {
+                    *d += s;
+                }
+            }
+            loss += l;
+        }
+        (g, StepLoss { total: loss })
+    }
+
+    /// Apply one optimiser step and rebuild the inference engine.
+    pub fn step(&mut self, sgd: &Sgd, lr: f32, grads: Params, velocity: &mut Option<Params>) {
+        sgd.step(lr, &mut self.params, grads, velocity);
+        // Shapes are unchanged, so the engine always rebuilds.
+        self.net = FastNet::from_params(&self.params).expect("unchanged shapes");
+        self.pad_weights();
+    }
+}
+
+/// Chunks a batch is cut into (a multiple of the usual 2-16 threads).
+pub const CHUNKS: usize = 16;
+
+/// SGD with momentum, weight decay and per-tensor gradient-norm clipping, in burn's order
+/// (`burn::optim::Sgd` with `GradientClipping::Norm`): clip, add `weight_decay * param`, then
+/// `v = g` on the first step and `v = momentum * v + (1 - dampening) * g` after, `param -= lr v`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sgd {
+    pub momentum: f32,
+    pub dampening: f32,
+    pub weight_decay: f32,
+    pub clip_norm: Option<f32>,
+}
+
+impl Sgd {
+    /// `train`'s optimiser settings.
+    pub fn from_config(c: &crate::TrainConfig) -> Self {
+        Sgd {
+            momentum: c.momentum as f32,
+            dampening: c.dampening as f32,
+            weight_decay: c.weight_decay as f32,
+            clip_norm: c.grad_clip_norm.map(|n| n as f32),
+        }
+    }
+
+    pub fn step(
+        &self,
+        lr: f32,
+        params: &mut Params,
+        mut grads: Params,
+        velocity: &mut Option<Params>,
+    ) {
+        let first = velocity.is_none();
+        let v = velocity.get_or_insert_with(|| params.zeros_like());
+        for ((p, g), v) in params
+            .tensors_mut()
+            .zip(grads.tensors_mut())
+            .zip(v.tensors_mut())
+        {
+            if let Some(max) = self.clip_norm {
+                let norm = g.iter().map(|x| (x * x) as f64).sum::<f64>().sqrt() as f32;
+                let coef = (max / (norm + f32::MIN_POSITIVE)).min(1.0);
+                if coef < 1.0 {
+                    g.iter_mut().for_each(|x| *x *= coef);
+                }
+            }
+            for ((p, g), v) in p.iter_mut().zip(g.iter()).zip(v.iter_mut()) {
+                let g = g + self.weight_decay * *p;
+                *v = if first {
+                    g
+                } else {
+                    self.momentum * *v + (1.0 - self.dampening) * g
+                };
+                *p -= lr * *v;
+            }
+        }
+    }
+}
+
+/// The forward pass for one instruction set (see `infer::Fwd`).
+struct Fwd<'a> {
+    net: &'a FastNet,
+    tape: &'a mut Tape,
+    rows: &'a mut [[f32; L]],
+}
+
+impl pulp::WithSimd for Fwd<'_> {
+    type Output = [f32; 3];
+
+    #[inline(always)]
+    fn with_simd<S: Simd>(self, simd: S) -> [f32; 3] {
+        match S::F32_LANES {
+            16 => fwd::<S, 8, 2>(simd, self.net, self.tape, self.rows),
+            8 => fwd::<S, 3, 4>(simd, self.net, self.tape, self.rows),
+            4 => fwd::<S, 2, 8>(simd, self.net, self.tape, self.rows),
+            _ => fwd::<S, 1, L>(simd, self.net, self.tape, self.rows),
+        }
+    }
+}
+
+#[inline(always)]
+fn fwd<S: Simd, const P: usize, const V: usize>(
+    simd: S,
+    net: &FastNet,
+    tape: &mut Tape,
+    rows: &mut [[f32; L]],
+) -> [f32; 3] {
+    let Tape {
+        input,
+        acts,
+        argmax,
+    } = tape;
+    let mut s = net.input_size;
+    for (i, l) in net.layers.iter().enumerate() {
+        let (done, rest) = acts.split_at_mut(i);
+        let inp: &[f32] = if i == 0 { input } else { &done[i - 1] };
+        let keep = l.pool.then_some(&mut argmax[i][..]);
+        s = layer::<S, P, V>(simd, l, inp, s, &mut rest[0], rows, keep);
+    }
+    let out = &acts[acts.len() - 1];
+    [out[0], out[1], out[2]]
+}
+
+/// The backward pass for one instruction set.
+struct Bwd<'a> {
+    t: &'a Trainee,
+    tape: &'a Tape,
+    work: &'a mut Work,
+    dy: [f32; 3],
+    grads: &'a mut Params,
+}
+
+impl pulp::WithSimd for Bwd<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: Simd>(self, simd: S) {
+        bwd(simd, self.t, self.tape, self.work, self.dy, self.grads)
+    }
+}
+
+/// Floats of padding after every buffer the backward pass reads rows from (activations,
+/// weights), so that a row's last vector loads whole; its extra lanes are discarded.
+const PAD: usize = 16 * 12;
+
+/// Most vectors [`gather`] keeps in registers (12 of AVX-512's 32).
+const MAX_ACC: usize = 12;
+
+/// `out[j] += sum_i c_i src[base + off_i + j]` for `j < out.len()`, with the sums in `N`
+/// registers (`out.len()` needs `N` vectors): each term costs a load and a fused
+/// multiply-add per vector, and `out` is read and written once. A row-by-row `axpy` instead
+/// (load, multiply-add, store per term) measured about 4x slower, bound by the stores.
+#[inline(always)]
+fn gather<S: Simd, const N: usize>(
+    simd: S,
+    terms: &[(f32, u32)],
+    base: usize,
+    src: &[f32],
+    out: &mut [f32],
+) {
+    let lanes = S::F32_LANES;
+    let zero = simd.splat_f32s(0.0);
+    let mut acc = [zero; N];
+    for &(c, off) in terms {
+        let cv = simd.splat_f32s(c);
+        let (xv, _) = S::as_simd_f32s(&src[base + off as usize..][..N * lanes]);
+        for v in 0..N {
+            acc[v] = simd.mul_add_f32s(cv, xv[v], acc[v]);
+        }
+    }
+    let (oh, ot) = S::as_mut_simd_f32s(out);
+    let full = oh.len();
+    for v in 0..full {
+        oh[v] = simd.add_f32s(oh[v], acc[v]);
+    }
+    if !ot.is_empty() {
+        let mut tmp = [0.0f32; 64];
+        let (th, _) = S::as_mut_simd_f32s(&mut tmp[..lanes]);
+        th[0] = acc[full];
+        for (o, t) in ot.iter_mut().zip(&tmp) {
+            *o += t;
+        }
+    }
+}
+
+/// [`gather`] for any row length, in pieces of at most [`MAX_ACC`] vectors.
+#[inline(always)]
+fn gather_row<S: Simd>(simd: S, terms: &[(f32, u32)], base: usize, src: &[f32], out: &mut [f32]) {
+    let lanes = S::F32_LANES;
+    let mut done = 0;
+    while done < out.len() {
+        let n = (out.len() - done).min(MAX_ACC * lanes);
+        let (b, o) = (base + done, &mut out[done..done + n]);
+        match n.div_ceil(lanes) {
+            1 => gather::<S, 1>(simd, terms, b, src, o),
+            2 => gather::<S, 2>(simd, terms, b, src, o),
+            3 => gather::<S, 3>(simd, terms, b, src, o),
+            4 => gather::<S, 4>(simd, terms, b, src, o),
+            5 => gather::<S, 5>(simd, terms, b, src, o),
+            6 => gather::<S, 6>(simd, terms, b, src, o),
+            7 => gather::<S, 7>(simd, terms, b, src, o),
+            8 => gather::<S, 8>(simd, terms, b, src, o),
+            9 => gather::<S, 9>(simd, terms, b, src, o),
+            10 => gather::<S, 10>(simd, terms, b, src, o),
+            11 => gather::<S, 11>(simd, terms, b, src, o),
+            _ => gather::<S, MAX_ACC>(simd, terms, b, src, o),
+        }
+        done += n;
+    }
+}
+
+/// For every output value `(q, co)` of a layer: the gradient with respect to the convolution
+/// output behind it (through tanh) into `gq[q * cout + co]`, and which convolution output that
+/// is (the pool's maximum) into `sq`; bias gradients added to `gb`.
+#[allow(clippy::too_many_arguments)]
+fn output_grads(
+    tanh: bool,
+    pool: bool,
+    da: &[f32],
+    a: &[f32],
+    argmax: &[[f32; L]],
+    o: usize,
+    so: usize,
+    cout: usize,
+    gq: &mut [f32],
+    sq: &mut [u32],
+    gb: &mut [f32],
+) {
+    for q in 0..so * so {
+        let (py, px) = (q / so, q % so);
+        for co in 0..cout {
+            let i = q * cout + co;
+            let g = if tanh {
+                da[i] * (1.0 - a[i] * a[i])
+            } else {
+                da[i]
+            };
+            gq[i] = g;
+            gb[co] += g;
+            sq[i] = if pool {
+                let m = argmax[(co / L) * so * so + q][co % L] as usize;
+                ((2 * py + m / 2) * o + 2 * px + m % 2) as u32
+            } else {
+                (py * o + px) as u32
+            };
+        }
+    }
+}
+
+#[inline(always)]
+fn bwd<S: Simd>(
+    simd: S,
+    t: &Trainee,
+    tape: &Tape,
+    work: &mut Work,
+    dy: [f32; 3],
+    grads: &mut Params,
+) {
+    let Tape {
+        input,
+        acts,
+        argmax,
+    } = tape;
+    let Work {
+        da,
+        dx,
+        gq,
+        sq,
+        terms,
+        ..
+    } = work;
+    let nl = t.net.layers.len();
+    da[..3].copy_from_slice(&dy);
+    for li in (0..nl).rev() {
+        let l = &t.net.layers[li];
+        let [si, o, so] = t.sizes[li];
+        let (k, cin, cout) = (l.k, l.cin, l.cout);
+        let nq = so * so;
+        let (gw, gb) = (&mut grads.w[li], &mut grads.b[li]);
+        output_grads(
+            l.tanh,
+            l.pool,
+            da,
+            &acts[li],
+            &argmax[li],
+            o,
+            so,
+            cout,
+            gq,
+            sq,
+            gb,
+        );
+        let kc = k * cin;
+        let row = si * cin;
+        let x: &[f32] = if li == 0 { input } else { &acts[li - 1] };
+        // Input offset of the window of convolution output `c`.
+        let window = |c: u32| ((c as usize / o) * si + c as usize % o) * cin;
+        // Weights: for each output channel and kernel row, the sum over output values of
+        // gradient x input window row.
+        for co in 0..cout {
+            terms.clear();
+            for q in 0..nq {
+                let g = gq[q * cout + co];
+                if g != 0.0 {
+                    terms.push((g, window(sq[q * cout + co]) as u32));
+                }
+            }
+            let gr = &mut gw[co * k * kc..][..k * kc];
+            for ky in 0..k {
+                gather_row(simd, terms, ky * row, x, &mut gr[ky * kc..(ky + 1) * kc]);
+            }
+        }
+        if li == 0 {
+            break;
+        }
+        // Input: for each output position and each distinct window behind it (up to four
+        // with a pool), the sum over channels of gradient x kernel row.
+        let dxs = &mut dx[..si * si * cin];
+        dxs.fill(0.0);
+        let w = &t.wpad[li];
+        for q in 0..nq {
+            let sqs = &sq[q * cout..][..cout];
+            let gqs = &gq[q * cout..][..cout];
+            let mut todo = [u32::MAX; 4];
+            let mut nt = 0;
+            for &c in sqs {
+                if !todo[..nt].contains(&c) && nt < 4 {
+                    todo[nt] = c;
+                    nt += 1;
+                }
+            }
+            for &c in &todo[..nt] {
+                terms.clear();
+                for co in 0..cout {
+                    if sqs[co] == c && gqs[co] != 0.0 {
+                        terms.push((gqs[co], (co * k * kc) as u32));
+                    }
+                }
+                let off = window(c);
+                for ky in 0..k {
+                    let r = off + ky * row;
+                    gather_row(simd, terms, ky * kc, w, &mut dxs[r..r + kc]);
+                }
+            }
+        }
+        std::mem::swap(da, dx);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::HeadPoseNetConfig;
+    use burn::module::Module;
+    use burn::optim::{GradientsParams, SgdConfig};
+    use burn::tensor::{Device, Distribution, Tensor, TensorData};
+
+    fn random_inputs(n: usize, device: &Device) -> Vec<f32> {
+        Tensor::<4>::random([n, 1, 64, 64], Distribution::Normal(0.0, 1.0), device)
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap()
+    }
+
+    fn targets(n: usize) -> Vec<[f32; 3]> {
+        (0..n)
+            .map(|i| {
+                let f = i as f32;
+                [
+                    (0.3 * f).sin() * 0.5,
+                    (0.7 * f).cos() * 0.4,
+                    (1.1 * f).sin() * 0.3,
+                ]
+            })
+            .collect()
+    }
+
+    /// burn's gradient of the same loss, as [`Params`].
+    fn burn_grads(
+        cfg: &HeadPoseNetConfig,
+        net: &crate::model::HeadPoseNet,
+        xa: &[f32],
+        ta: &[[f32; 3]],
+        b: Option<(&[f32], &[[f32; 3]])>,
+        scale: f32,
+        ad: &Device,
+    ) -> Params {
+        let n = ta.len();
+        let x = |v: &[f32]| Tensor::<4>::from_data(TensorData::new(v.to_vec(), [n, 1, 64, 64]), ad);
+        let t = |v: &[[f32; 3]]| {
+            Tensor::<2>::from_data(
+                TensorData::new(v.iter().flatten().copied().collect(), [n, 3]),
+                ad,
+            )
+        };
+        let y1 = net.forward(x(xa));
+        let d1 = y1.clone() - t(ta);
+        let mut loss = (d1.clone() * d1).sum();
+        if let Some((xb, tb)) = b {
+            let y2 = net.forward(x(xb));
+            let d2 = y2.clone() - t(tb);
+            let ds = (y1 - y2) - (t(ta) - t(tb));
+            loss = loss + (d2.clone() * d2).sum() + (ds.clone() * ds).sum();
+        }
+        let loss = loss.mul_scalar(scale);
+        let grads = loss.backward();
+        // Gradients as a module: map each parameter to its gradient.
+        struct ToGrad<'a>(&'a burn::tensor::Gradients);
+        impl burn::module::ModuleMapper for ToGrad<'_> {
+            fn map_float<const D: usize>(
+                &mut self,
+                p: burn::module::Param<Tensor<D>>,
+            ) -> burn::module::Param<Tensor<D>> {
+                let g = p.val().grad(self.0).expect("gradient of every parameter");
+                p.map(|_| g)
+            }
+        }
+        let gnet = net.clone().map(&mut ToGrad(&grads));
+        Params::from_burn(&gnet, cfg).unwrap()
+    }
+
+    fn max_rel_diff(a: &Params, b: &Params) -> f32 {
+        let mut worst = 0.0f32;
+        for (x, y) in a.tensors().zip(b.tensors()) {
+            let scale = y.iter().fold(0.0f32, |m, v| m.max(v.abs())).max(1e-6);
+            for (p, q) in x.iter().zip(y) {
+                worst = worst.max((p - q).abs() / scale);
+            }
+        }
+        worst
+    }
+
+    #[test]
+    fn gradients_match_burn_autodiff() {
+        let cfg = HeadPoseNetConfig::new();
+        let ad = Device::flex().autodiff();
+        ad.seed(11);
+        let net = cfg.init(&ad);
+        let n = 6;
+        let (xa, xb) = (random_inputs(n, &ad), random_inputs(n, &ad));
+        let (ta, tb) = (targets(n), targets(n + 3)[3..].to_vec());
+        let t = Trainee::new(Params::from_burn(&net, &cfg).unwrap()).unwrap();
+        let ex = |x: &[f32], y: &[[f32; 3]]| -> Vec<(Vec<f32>, [f32; 3])> {
+            x.chunks(4096)
+                .map(|c| c.to_vec())
+                .zip(y.iter().copied())
+                .collect()
+        };
+        let (ea, eb) = (ex(&xa, &ta), ex(&xb, &tb));
+        let ra: Vec<Example<'_>> = ea.iter().map(|(x, y)| (&x[..], *y)).collect();
+        let rb: Vec<Example<'_>> = eb.iter().map(|(x, y)| (&x[..], *y)).collect();
+        for siamese in [false, true] {
+            let scale = 1.0 / n as f32;
+            let (ours, loss) = t.gradients(&ra, siamese.then_some(&rb[..]), scale);
+            let want = burn_grads(
+                &cfg,
+                &net,
+                &xa,
+                &ta,
+                siamese.then_some((&xb[..], &tb[..])),
+                scale,
+                &ad,
+            );
+            let d = max_rel_diff(&ours, &want);
+            assert!(
+                d < 2e-3,
+                "siamese {siamese}: gradients differ by {d} (relative to each tensor's largest)"
+            );
+            assert!(loss.total > 0.0 && loss.total.is_finite());
+            // Every tensor has a non-zero gradient (no layer skipped).
+            for g in ours.tensors() {
+                assert!(g.iter().any(|v| *v != 0.0));
+            }
+        }
+    }
+
+    #[test]
+    fn gradients_do_not_depend_on_thread_count() {
+        let cfg = HeadPoseNetConfig::new();
+        let device = Device::flex();
+        device.seed(5);
+        let net = cfg.init(&device);
+        let t = Trainee::new(Params::from_burn(&net, &cfg).unwrap()).unwrap();
+        let n = 40;
+        let x = random_inputs(n, &device);
+        let y = targets(n);
+        let ex: Vec<Example<'_>> = x.chunks(4096).zip(y.iter().copied()).collect();
+        let run = |threads: usize| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| t.gradients(&ex[..20], Some(&ex[20..]), 0.05))
+        };
+        let (g1, l1) = run(1);
+        let (g3, l3) = run(3);
+        assert_eq!(l1, l3);
+        assert_eq!(g1, g3);
+    }
+
+    #[test]
+    fn sgd_step_matches_burn() {
+        let cfg = HeadPoseNetConfig::new();
+        let ad = Device::flex().autodiff();
+        ad.seed(3);
+        let mut net = cfg.init(&ad);
+        let n = 4;
+        let x = random_inputs(n, &ad);
+        let y = targets(n);
+        let sgd = Sgd {
+            momentum: 0.9,
+            dampening: 0.0,
+            weight_decay: 5e-4,
+            clip_norm: Some(1.0),
+        };
+        let mut optim = SgdConfig::new()
+            .with_momentum(Some(
+                burn::optim::momentum::MomentumConfig::new()
+                    .with_momentum(0.9)
+                    .with_dampening(0.0)
+                    .with_nesterov(false),
+            ))
+            .with_weight_decay(Some(burn::optim::decay::WeightDecayConfig::new(5e-4)))
+            .with_gradient_clipping(Some(burn::grad_clipping::GradientClippingConfig::Norm(1.0)))
+            .init();
+        let start = Params::from_burn(&net, &cfg).unwrap();
+        let mut t = Trainee::new(start.clone()).unwrap();
+        let mut velocity = None;
+        let ex: Vec<Example<'_>> = x.chunks(4096).zip(y.iter().copied()).collect();
+        // Large steps, so that clipping, decay and momentum all matter.
+        for lr in [0.1f32, 0.05, 0.02] {
+            let (g, _) = t.gradients(&ex, None, 1.0);
+            t.step(&sgd, lr, g, &mut velocity);
+            let xt = Tensor::<4>::from_data(TensorData::new(x.clone(), [n, 1, 64, 64]), &ad);
+            let yt = Tensor::<2>::from_data(
+                TensorData::new(y.iter().flatten().copied().collect(), [n, 3]),
+                &ad,
+            );
+            let d = net.forward(xt) - yt;
+            let loss = (d.clone() * d).sum();
+            let grads = GradientsParams::from_grads(loss.backward(), &net);
+            net = optim.step(lr as f64, net, grads);
+        }
+        let want = Params::from_burn(&net.valid(), &cfg).unwrap();
+        let mut worst = 0.0f32;
+        for (a, b) in t.params.tensors().zip(want.tensors()) {
+            for (p, q) in a.iter().zip(b) {
+                worst = worst.max((p - q).abs());
+            }
+        }
+        assert!(
+            worst < 1e-4,
+            "parameters after three steps differ by {worst}"
+        );
+        // And they moved.
+        assert_ne!(start, t.params);
+    }
+
+    #[test]
+    fn params_round_trip_through_burn() {
+        let cfg = HeadPoseNetConfig::new();
+        let device = Device::flex();
+        device.seed(9);
+        let net = cfg.init(&device);
+        let p = Params::from_burn(&net, &cfg).unwrap();
+        let mut q = p.clone();
+        for v in q.tensors_mut() {
+            v.iter_mut().for_each(|x| *x = *x * 2.0 + 0.01);
+        }
+        let back = Params::from_burn(&q.to_burn(net), &cfg).unwrap();
+        assert_eq!(back, q);
+    }
+}
