@@ -716,6 +716,20 @@ fn trunc_small(v: f32) -> i32 {
     r - ((r as f32) > v) as i32
 }
 
+/// The larger of two values that are never NaN (raw disparities are finite or [`INVALID`];
+/// 1/z is finite): one compare, where `f32::max` also handles NaN. Operands that compare equal
+/// may differ in the sign of zero only, which no use here can tell apart.
+#[inline]
+fn max_k(a: f32, b: f32) -> f32 {
+    if a > b { a } else { b }
+}
+
+/// The smaller of two values that are never NaN (see [`max_k`]).
+#[inline]
+fn min_k(a: f32, b: f32) -> f32 {
+    if a < b { a } else { b }
+}
+
 /// A measured raw disparity (not [`INVALID`]).
 #[inline]
 fn valid(k: f32) -> bool {
@@ -751,7 +765,7 @@ fn kinect_v1_in(
     let mut inv_max = 0f32;
     for y in by0 as usize..=by1 as usize {
         let row = &inv_z[y * iw + bx0 as usize..=y * iw + bx1 as usize];
-        inv_max = row.iter().fold(inv_max, |m, &v| m.max(v));
+        inv_max = row.iter().fold(inv_max, |m, &v| max_k(m, v));
     }
     let z_near = if inv_max > 0.0 {
         1.0 / inv_max
@@ -1101,8 +1115,8 @@ fn v1_jitter(r: &Region, js: f32, wall_k: f32, seed: u64, wk: &mut V1Work) {
                 kraw[fy1 * w + fx0],
                 kraw[fy1 * w + fx1],
             ];
-            let lo = taps4[0].min(taps4[1]).min(taps4[2].min(taps4[3]));
-            let hi = taps4[0].max(taps4[1]).max(taps4[2].max(taps4[3]));
+            let lo = min_k(min_k(taps4[0], taps4[1]), min_k(taps4[2], taps4[3]));
+            let hi = max_k(max_k(taps4[0], taps4[1]), max_k(taps4[2], taps4[3]));
             let li = y * w + x;
             let ni = j.ny[x] as usize * w + j.nx[x] as usize;
             k[li] = if lo > INVALID && hi - lo <= 1.0 {
@@ -1217,12 +1231,13 @@ fn v1_windows(r: &Region, d: &KinectV1Drawn, win: usize, wk: &mut V1Work) {
         let ne = &mut wk.edge_row[..w];
         let edge = |kv: f32, far: f32| kv != INVALID && far - kv > STEP_K;
         if w == 1 {
-            ne[0] = edge(row[0], up[0].max(down[0]));
+            ne[0] = edge(row[0], max_k(up[0], down[0]));
         } else {
-            ne[0] = edge(row[0], row[1].max(up[0]).max(down[0]));
-            ne[w - 1] = edge(row[w - 1], row[w - 2].max(up[w - 1]).max(down[w - 1]));
+            ne[0] = edge(row[0], max_k(max_k(row[1], up[0]), down[0]));
+            ne[w - 1] = edge(row[w - 1], max_k(max_k(row[w - 2], up[w - 1]), down[w - 1]));
             for x in 1..w - 1 {
-                ne[x] = edge(row[x], row[x - 1].max(row[x + 1]).max(up[x]).max(down[x]));
+                let far = max_k(max_k(row[x - 1], row[x + 1]), max_k(up[x], down[x]));
+                ne[x] = edge(row[x], far);
             }
         }
         for (x, &e) in ne.iter().enumerate() {
