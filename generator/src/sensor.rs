@@ -654,6 +654,10 @@ struct V1Work {
     /// Per row, the first and last pixel that is not lit wall (a surface or a shadow), `(w, 0)`
     /// where there is none.
     spans: Vec<(usize, usize)>,
+    /// Per row, the pixels `lo..hi` the jitter can give a surface record: outside them every
+    /// pixel carries [`WALL_TAP`] from stage 2 on, so the stages that act on surface pixels
+    /// only (grazing, blobs, quantisation) skip the rest of the row exactly.
+    jspans: Vec<(usize, usize)>,
     rows: RowWork,
     jit: JitterWork,
     /// After the jitter: disparity and the nearest tap's record.
@@ -806,6 +810,7 @@ fn kinect_v1_in(
     let taps_j = &wk.taps_j;
     grow_blobs(
         &r,
+        &wk.jspans,
         |li| taps_j[li].surface().then(|| taps_j[li].mat),
         &p.blobs,
         d.dropout,
@@ -825,7 +830,8 @@ fn kinect_v1_in(
             &taps_j[li0..li0 + w],
             &wk.dropped[li0..li0 + w],
         );
-        for x in 0..w {
+        let (lo, hi) = wk.jspans[y];
+        for x in lo..hi {
             if taps[x].bits & (TAP_SURFACE | TAP_NEAR) != TAP_SURFACE || !valid(k[x]) || dropped[x]
             {
                 continue;
@@ -1069,11 +1075,13 @@ fn v1_jitter(r: &Region, js: f32, wall_k: f32, seed: u64, wk: &mut V1Work) {
     let (k, taps_j) = (&mut wk.k[..n], &mut wk.taps_j[..n]);
     let j = &mut wk.jit;
     j.resize(w);
+    wk.jspans.clear();
     for y in 0..h {
         // A pixel's taps lie within `jitter_span`'s reach of it. Where all of them are lit wall
         // the result is the wall's k and record whatever the draws, so those pixels only
         // advance the random stream.
         let (lo, hi) = jitter_span(&wk.spans, y, h, w, js);
+        wk.jspans.push((lo, hi));
         let row = y * w..(y + 1) * w;
         for part in [row.start..row.start + lo, row.start + hi..row.end] {
             k[part.clone()].fill(wall_k);
@@ -1315,16 +1323,20 @@ fn v1_windows(r: &Region, d: &KinectV1Drawn, win: usize, wk: &mut V1Work) {
 /// Stage 6: grazing-angle dropout (a ramp in the incidence angle), seeds dilated by one pixel.
 #[inline(never)]
 fn v1_grazing(r: &Region, seed: u64, wk: &mut V1Work) {
-    let (w, h, n) = (r.w, r.h, r.len());
+    let (w, h) = (r.w, r.h);
     let mut rng = FastRng::new(seed);
     wk.seeds.clear();
-    for li in 0..n {
-        let t = &wk.taps_j[li];
-        if t.bits & (TAP_SURFACE | TAP_GRAZING) != TAP_SURFACE | TAP_GRAZING || !valid(wk.k[li]) {
-            continue;
-        }
-        if rng.uniform() < t.pr {
-            wk.seeds.push(li);
+    for (y, &(lo, hi)) in wk.jspans.iter().enumerate() {
+        for li in y * w + lo..y * w + hi {
+            let t = &wk.taps_j[li];
+            if t.bits & (TAP_SURFACE | TAP_GRAZING) != TAP_SURFACE | TAP_GRAZING
+                || !valid(wk.k[li])
+            {
+                continue;
+            }
+            if rng.uniform() < t.pr {
+                wk.seeds.push(li);
+            }
         }
     }
     for &li in &wk.seeds {
@@ -1513,6 +1525,7 @@ fn kinect_v2(view: &SceneView, p: &KinectV2, d: &KinectV2Drawn, seed: u64) -> De
     let mut rng = FastRng::new(stage_seed(seed, 17));
     grow_blobs(
         &r,
+        &vec![(0, r.w); r.h],
         |li| (owner[li] == SURFACE).then(|| mat[li]),
         &p.blobs,
         d.dropout,
@@ -1576,8 +1589,12 @@ fn box_mean(r: &Region, z: &[f32], owner: &[u8], win: usize) -> Vec<f32> {
 
 /// Material blob dropout over `r`: a seed with the probability of its material (`dropout`: skin,
 /// eye, hair, glasses) at each surface pixel, grown to a random connected blob of lognormal size.
+/// Seeds are looked for in the pixels `lo..hi` of each row (`spans`, one a row), which must hold
+/// every surface pixel.
+#[allow(clippy::too_many_arguments)]
 fn grow_blobs(
     r: &Region,
+    spans: &[(usize, usize)],
     surface_mat: impl Fn(usize) -> Option<Material>,
     p: &BlobDropout,
     dropout: [f64; 4],
@@ -1585,49 +1602,63 @@ fn grow_blobs(
     dropped: &mut [bool],
     stack: &mut Vec<usize>,
 ) {
-    let n = r.len();
     let thresholds = dropout.map(|v| v as f32);
-    for li in 0..n {
-        let Some(m) = surface_mat(li) else {
-            continue;
-        };
-        let pm = match m {
-            Material::Skin | Material::Cloth | Material::Other => thresholds[0],
-            Material::Eye => thresholds[1],
-            Material::Hair => thresholds[2],
-            Material::Glasses => thresholds[3],
-        };
-        if pm <= 0.0 || rng.uniform() >= pm {
-            continue;
-        }
-        let g = rng.gauss() as f64;
-        let size = (p.blob_median_px * (p.blob_log_sd * g).exp())
-            .round()
-            .clamp(1.0, p.blob_max_px as f64) as usize;
-        stack.clear();
-        stack.push(li);
-        let mut grown = 0;
-        while grown < size && !stack.is_empty() {
-            let pick = (rng.next() % stack.len() as u64) as usize;
-            let c = stack.swap_remove(pick);
-            if dropped[c] && c != li {
+    for (y, &(lo, hi)) in spans.iter().enumerate() {
+        for li in y * r.w + lo..y * r.w + hi {
+            let Some(m) = surface_mat(li) else {
+                continue;
+            };
+            let pm = match m {
+                Material::Skin | Material::Cloth | Material::Other => thresholds[0],
+                Material::Eye => thresholds[1],
+                Material::Hair => thresholds[2],
+                Material::Glasses => thresholds[3],
+            };
+            if pm <= 0.0 || rng.uniform() >= pm {
                 continue;
             }
-            dropped[c] = true;
-            grown += 1;
-            let (x, y) = (c % r.w, c / r.w);
-            if x > 0 {
-                stack.push(c - 1);
-            }
-            if x + 1 < r.w {
-                stack.push(c + 1);
-            }
-            if y > 0 {
-                stack.push(c - r.w);
-            }
-            if y + 1 < r.h {
-                stack.push(c + r.w);
-            }
+            grow_blob(r, li, p, rng, dropped, stack);
+        }
+    }
+}
+
+/// One blob of [`grow_blobs`] from seed `li` (rare: kept out of the scan loop).
+#[inline(never)]
+fn grow_blob(
+    r: &Region,
+    li: usize,
+    p: &BlobDropout,
+    rng: &mut FastRng,
+    dropped: &mut [bool],
+    stack: &mut Vec<usize>,
+) {
+    let g = rng.gauss() as f64;
+    let size = (p.blob_median_px * (p.blob_log_sd * g).exp())
+        .round()
+        .clamp(1.0, p.blob_max_px as f64) as usize;
+    stack.clear();
+    stack.push(li);
+    let mut grown = 0;
+    while grown < size && !stack.is_empty() {
+        let pick = (rng.next() % stack.len() as u64) as usize;
+        let c = stack.swap_remove(pick);
+        if dropped[c] && c != li {
+            continue;
+        }
+        dropped[c] = true;
+        grown += 1;
+        let (x, y) = (c % r.w, c / r.w);
+        if x > 0 {
+            stack.push(c - 1);
+        }
+        if x + 1 < r.w {
+            stack.push(c + 1);
+        }
+        if y > 0 {
+            stack.push(c - r.w);
+        }
+        if y + 1 < r.h {
+            stack.push(c + r.w);
         }
     }
 }
