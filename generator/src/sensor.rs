@@ -1708,12 +1708,7 @@ impl NoiseWork {
         let mut blur_row = |y: usize, white: &mut [f32], ring: &mut [f32], kern: &[f32]| {
             white.iter_mut().for_each(|v| *v = rng.gauss());
             let dst = &mut ring[(y % taps) * w..(y % taps + 1) * w];
-            dst.fill(0.0);
-            for (j, kv) in kern.iter().enumerate() {
-                for (o, s) in dst.iter_mut().zip(&white[j..j + w]) {
-                    *o += kv * s;
-                }
-            }
+            convolve(kern, dst, |j| &white[j..j + w]);
         };
         for yb in 0..taps - 1 {
             blur_row(yb, &mut self.white, &mut self.ring, &self.kern);
@@ -1721,15 +1716,47 @@ impl NoiseWork {
         for y in 0..h {
             blur_row(y + taps - 1, &mut self.white, &mut self.ring, &self.kern);
             let dst = &mut self.out[..w];
-            dst.fill(0.0);
-            for (j, kv) in self.kern.iter().enumerate() {
+            let ring = &self.ring;
+            convolve(&self.kern, dst, |j| {
                 let slot = (y + j) % taps;
-                for (o, s) in dst.iter_mut().zip(&self.ring[slot * w..(slot + 1) * w]) {
+                &ring[slot * w..(slot + 1) * w]
+            });
+            dst.iter_mut().for_each(|v| *v *= gain);
+            f(y, dst);
+        }
+    }
+}
+
+/// `dst[x] = sum over j of kern[j] * src(j)[x]`, summed from 0 in the order j = 0, 1, ... (so the
+/// result is the same, to the bit, as accumulating pass by pass into a zeroed `dst`). The kernel
+/// sizes the noise uses (7 to 17 taps) run with the taps unrolled and the sum kept in registers,
+/// one pass over `dst` instead of one a tap.
+fn convolve<'a>(kern: &[f32], dst: &mut [f32], src: impl Fn(usize) -> &'a [f32]) {
+    fn fixed<'a, const T: usize>(kern: &[f32], dst: &mut [f32], src: impl Fn(usize) -> &'a [f32]) {
+        let k: [f32; T] = kern.try_into().expect("kernel of T taps");
+        let s: [&[f32]; T] = std::array::from_fn(|j| &src(j)[..dst.len()]);
+        for (x, o) in dst.iter_mut().enumerate() {
+            let mut acc = 0.0;
+            for j in 0..T {
+                acc += k[j] * s[j][x];
+            }
+            *o = acc;
+        }
+    }
+    match kern.len() {
+        7 => fixed::<7>(kern, dst, src),
+        9 => fixed::<9>(kern, dst, src),
+        11 => fixed::<11>(kern, dst, src),
+        13 => fixed::<13>(kern, dst, src),
+        15 => fixed::<15>(kern, dst, src),
+        17 => fixed::<17>(kern, dst, src),
+        _ => {
+            dst.fill(0.0);
+            for (j, kv) in kern.iter().enumerate() {
+                for (o, s) in dst.iter_mut().zip(src(j)) {
                     *o += kv * s;
                 }
             }
-            dst.iter_mut().for_each(|v| *v *= gain);
-            f(y, dst);
         }
     }
 }
