@@ -94,7 +94,9 @@ def main():
             cells += [fmt(o, unit), fmt(r, unit) if torch_ok else "not installed", ratio]
         label = {"infer_b1_ms": "inference, batch 1 (latency)",
                  "infer_b64_fps": "inference, batch 64 (frames/s)",
-                 "e2e_ms": "end to end, batch 1"}.get(key, f"`{key}`")
+                 "e2e_ms": "end to end, batch 1",
+                 "train_single_sps": "training, batch 64, single (samples/s)",
+                 "train_siam_pps": "training, Siamese, 64 pairs (pairs/s)"}.get(key, f"`{key}`")
         p(f"| fast CPU engine: {label} | " + " | ".join(cells) + " |")
     p("")
 
@@ -110,13 +112,16 @@ def main():
         if b1 is not None:
             p(f"- inference batch 1 on one core <= 1.18 ms (10x the paper's 11.8 ms), {name}: "
               f"{b1:.3f} ms — {verdict(b1 <= 1.18)}")
-    for key, name in (("train_single_sps", "single"), ("train_siam_pps", "Siamese")):
-        for t in (1, 2):
-            o, r = g("ours", t, key), g("torch", t, key)
-            if o and r:
-                p(f"- training ({name}, {t} thread(s)) >= 1.0x PyTorch: {o / r:.2f}x — {verdict(o >= r)}")
-            elif o and not torch_ok:
-                p(f"- training ({name}, {t} thread(s)) vs PyTorch: not measured ({a.torch_status})")
+    for impl, engine in (("fast", "CPU training engine, the default of train"), ("ours", "burn flex")):
+        for key, name in (("train_single_sps", "single"), ("train_siam_pps", "Siamese")):
+            for t in (1, 2):
+                o, r = g(impl, t, key), g("torch", t, key)
+                if o and r:
+                    p(f"- training ({name}, {t} thread(s)) >= 1.0x PyTorch, {engine}: {o / r:.2f}x "
+                      f"— {verdict(o >= r)}")
+                elif o and not torch_ok:
+                    p(f"- training ({name}, {t} thread(s)) vs PyTorch, {engine}: not measured "
+                      f"({a.torch_status})")
     p("")
 
     sweep = {k[2]: v for k, v in med.items() if k[0] == "sweep"}

@@ -33,7 +33,7 @@ use burn::optim::momentum::MomentumConfig;
 use burn::optim::{GradientsParams, SgdConfig};
 use burn::tensor::{Device, Distribution, Tensor, TensorData};
 use headpose_core::{Dataset, DepthImage, FrameLabel};
-use headpose_train::fasttrain::{Example, Sgd, Trainee};
+use headpose_train::fasttrain::{Example, Sgd, Tape, Trainee, Work};
 use headpose_train::infer::{FastNet, Params, Scratch, simd_name, time_ms};
 use headpose_train::preprocess::{CropSpec, INPUT_SIZE, network_input};
 use headpose_train::{BackendKind, HeadPoseNetConfig, TrainConfig};
@@ -312,6 +312,30 @@ fn main() -> Result<()> {
             .map(|(x, y)| (x, [y[0], y[1], y[2]]))
             .collect();
         let (a, b) = ex.split_at(64);
+        // Where a single step's time goes: the forward passes (with their tapes) alone, then
+        // the whole gradient (forward + backward), then the optimiser step.
+        let (mut tape, mut work) = (Tape::default(), Work::default());
+        let fwd_ms = time_ms(reps.max(3), || {
+            for (x, _) in a {
+                std::hint::black_box(t.forward(x, &mut tape, &mut work));
+            }
+        });
+        let mut scratch = Scratch::default();
+        let infer_ms = time_ms(reps.max(3), || {
+            for (x, _) in a {
+                std::hint::black_box(t.engine().forward(x, &mut scratch));
+            }
+        });
+        let grad_ms = time_ms(reps.max(3), || {
+            std::hint::black_box(t.gradients(a, None, 1.0 / 64.0));
+        });
+        println!(
+            "fast engine training, batch 64 on this thread: forward {:.3} ms a sample (inference \
+             forward {:.3}), backward {:.3} ms a sample",
+            fwd_ms / 64.0,
+            infer_ms / 64.0,
+            (grad_ms - fwd_ms) / 64.0
+        );
         for siamese in [false, true] {
             let ms = time_ms(reps.max(3), || {
                 let (g, loss) = t.gradients(a, siamese.then_some(b), 1.0 / 64.0);

@@ -379,25 +379,83 @@ fn gather<S: Simd, const N: usize>(
     let lanes = S::F32_LANES;
     let zero = simd.splat_f32s(0.0);
     let mut acc = [zero; N];
-    for &(c, off) in terms {
-        let cv = simd.splat_f32s(c);
-        let (xv, _) = S::as_simd_f32s(&src[base + off as usize..][..N * lanes]);
+    if N <= 2 {
+        // Few vectors: four independent sums, else each multiply-add waits for the last.
+        let mut acc4 = [[zero; N]; 4];
+        let quads = terms.chunks_exact(4);
+        let rest = quads.remainder();
+        for q in quads {
+            for (a, &(c, off)) in acc4.iter_mut().zip(q) {
+                let cv = simd.splat_f32s(c);
+                let (xv, _) = S::as_simd_f32s(&src[base + off as usize..][..N * lanes]);
+                for v in 0..N {
+                    a[v] = simd.mul_add_f32s(cv, xv[v], a[v]);
+                }
+            }
+        }
+        for &(c, off) in rest {
+            let cv = simd.splat_f32s(c);
+            let (xv, _) = S::as_simd_f32s(&src[base + off as usize..][..N * lanes]);
+            for v in 0..N {
+                acc4[0][v] = simd.mul_add_f32s(cv, xv[v], acc4[0][v]);
+            }
+        }
         for v in 0..N {
-            acc[v] = simd.mul_add_f32s(cv, xv[v], acc[v]);
+            acc[v] = simd.add_f32s(
+                simd.add_f32s(acc4[0][v], acc4[1][v]),
+                simd.add_f32s(acc4[2][v], acc4[3][v]),
+            );
+        }
+    } else {
+        for &(c, off) in terms {
+            let cv = simd.splat_f32s(c);
+            let (xv, _) = S::as_simd_f32s(&src[base + off as usize..][..N * lanes]);
+            for v in 0..N {
+                acc[v] = simd.mul_add_f32s(cv, xv[v], acc[v]);
+            }
         }
     }
+    // `out` is N - 1 whole vectors and a part of one, or N whole vectors. Constant indices
+    // only: a variable one would keep `acc` in memory instead of registers.
     let (oh, ot) = S::as_mut_simd_f32s(out);
-    let full = oh.len();
-    for v in 0..full {
+    for v in 0..N - 1 {
         oh[v] = simd.add_f32s(oh[v], acc[v]);
     }
-    if !ot.is_empty() {
-        let mut tmp = [0.0f32; 64];
-        let (th, _) = S::as_mut_simd_f32s(&mut tmp[..lanes]);
-        th[0] = acc[full];
-        for (o, t) in ot.iter_mut().zip(&tmp) {
-            *o += t;
+    if ot.is_empty() {
+        oh[N - 1] = simd.add_f32s(oh[N - 1], acc[N - 1]);
+    } else {
+        let r = simd.add_f32s(simd.partial_load_f32s(ot), acc[N - 1]);
+        simd.partial_store_f32s(ot, r);
+    }
+}
+
+/// [`gather`] of all `K` kernel rows of each term at once, for rows of at most one vector
+/// (the first layer's 5 floats): `K` independent sums and one pass over the terms, instead of
+/// `K` passes each waiting on one sum.
+#[inline(always)]
+fn gather_patch<S: Simd, const K: usize>(
+    simd: S,
+    terms: &[(f32, u32)],
+    row: usize,
+    src: &[f32],
+    out: &mut [f32],
+) {
+    let lanes = S::F32_LANES;
+    let kc = out.len() / K;
+    let zero = simd.splat_f32s(0.0);
+    let mut acc = [zero; K];
+    for &(c, off) in terms {
+        let cv = simd.splat_f32s(c);
+        let x = &src[off as usize..][..(K - 1) * row + lanes];
+        for ky in 0..K {
+            let (xv, _) = S::as_simd_f32s(&x[ky * row..][..lanes]);
+            acc[ky] = simd.mul_add_f32s(cv, xv[0], acc[ky]);
         }
+    }
+    for ky in 0..K {
+        let o = &mut out[ky * kc..(ky + 1) * kc];
+        let r = simd.add_f32s(simd.partial_load_f32s(o), acc[ky]);
+        simd.partial_store_f32s(o, r);
     }
 }
 
@@ -524,8 +582,15 @@ fn bwd<S: Simd>(
                 }
             }
             let gr = &mut gw[co * k * kc..][..k * kc];
-            for ky in 0..k {
-                gather_row(simd, terms, ky * row, x, &mut gr[ky * kc..(ky + 1) * kc]);
+            match (kc <= S::F32_LANES, k) {
+                (true, 3) => gather_patch::<S, 3>(simd, terms, row, x, gr),
+                (true, 4) => gather_patch::<S, 4>(simd, terms, row, x, gr),
+                (true, 5) => gather_patch::<S, 5>(simd, terms, row, x, gr),
+                _ => {
+                    for ky in 0..k {
+                        gather_row(simd, terms, ky * row, x, &mut gr[ky * kc..(ky + 1) * kc]);
+                    }
+                }
             }
         }
         if li == 0 {
@@ -536,28 +601,39 @@ fn bwd<S: Simd>(
         let dxs = &mut dx[..si * si * cin];
         dxs.fill(0.0);
         let w = &t.wpad[li];
-        for q in 0..nq {
-            let sqs = &sq[q * cout..][..cout];
-            let gqs = &gq[q * cout..][..cout];
-            let mut todo = [u32::MAX; 4];
-            let mut nt = 0;
-            for &c in sqs {
-                if !todo[..nt].contains(&c) && nt < 4 {
-                    todo[nt] = c;
-                    nt += 1;
-                }
-            }
-            for &c in &todo[..nt] {
-                terms.clear();
-                for co in 0..cout {
-                    if sqs[co] == c && gqs[co] != 0.0 {
-                        terms.push((gqs[co], (co * k * kc) as u32));
+        // Windows in an order where consecutive ones do not overlap (one pool offset and every
+        // `stride`-th output column at a time), so that no load waits on the stores of the
+        // window just before it.
+        let f = if l.pool { 2 } else { 1 };
+        let stride = k.div_ceil(f);
+        let offsets: &[(usize, usize)] = if l.pool {
+            &[(0, 0), (0, 1), (1, 0), (1, 1)]
+        } else {
+            &[(0, 0)]
+        };
+        for &(dy, dxo) in offsets {
+            for phase in 0..stride.min(so) {
+                for py in 0..so {
+                    for px in (phase..so).step_by(stride) {
+                        let q = py * so + px;
+                        let c = ((f * py + dy) * o + f * px + dxo) as u32;
+                        let sqs = &sq[q * cout..][..cout];
+                        let gqs = &gq[q * cout..][..cout];
+                        terms.clear();
+                        for co in 0..cout {
+                            if sqs[co] == c && gqs[co] != 0.0 {
+                                terms.push((gqs[co], (co * k * kc) as u32));
+                            }
+                        }
+                        if terms.is_empty() {
+                            continue;
+                        }
+                        let off = window(c);
+                        for ky in 0..k {
+                            let r = off + ky * row;
+                            gather_row(simd, terms, ky * kc, w, &mut dxs[r..r + kc]);
+                        }
                     }
-                }
-                let off = window(c);
-                for ky in 0..k {
-                    let r = off + ky * row;
-                    gather_row(simd, terms, ky * kc, w, &mut dxs[r..r + kc]);
                 }
             }
         }
