@@ -26,11 +26,8 @@ use std::path::Path;
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
-use burn::grad_clipping::GradientClippingConfig;
 use burn::module::Module;
-use burn::optim::decay::WeightDecayConfig;
-use burn::optim::momentum::MomentumConfig;
-use burn::optim::{GradientsParams, SgdConfig};
+use burn::optim::GradientsParams;
 use burn::tensor::{Device, Distribution, Tensor, TensorData};
 use headpose_core::{Dataset, DepthImage, FrameLabel};
 use headpose_train::fasttrain::{Example, Sgd, Tape, Trainee, Work};
@@ -360,19 +357,7 @@ fn main() -> Result<()> {
     // Training steps, as `train` takes them (its default optimiser settings).
     let ad = device.clone().autodiff();
     let mut net = cfg.init(&ad);
-    let mut optim = SgdConfig::new()
-        .with_momentum(Some(
-            MomentumConfig::new()
-                .with_momentum(tc.momentum)
-                .with_dampening(tc.dampening)
-                .with_nesterov(false),
-        ))
-        .with_weight_decay(Some(WeightDecayConfig::new(tc.weight_decay as f32)))
-        .with_gradient_clipping(
-            tc.grad_clip_norm
-                .map(|n| GradientClippingConfig::Norm(n as f32)),
-        )
-        .init();
+    let mut optim = tc.burn_sgd().init();
     let (xa, xb) = (x4(0, 64, &ad), x4(64, 64, &ad));
     let (ta, tb) = (t2(0, 64, &ad), t2(64, 64, &ad));
     for siamese in [false, true] {

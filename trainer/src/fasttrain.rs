@@ -366,8 +366,8 @@ const MAX_ACC: usize = 12;
 
 /// `out[j] += sum_i c_i src[base + off_i + j]` for `j < out.len()`, with the sums in `N`
 /// registers (`out.len()` needs `N` vectors): each term costs a load and a fused
-/// multiply-add per vector, and `out` is read and written once. A row-by-row `axpy` instead
-/// (load, multiply-add, store per term) measured about 4x slower, bound by the stores.
+/// multiply-add per vector, and `out` is read and written once (a first version, one `axpy`
+/// per term, loaded, added and stored `out` for every term).
 #[inline(always)]
 fn gather<S: Simd, const N: usize>(
     simd: S,
@@ -646,7 +646,7 @@ mod tests {
     use super::*;
     use crate::model::HeadPoseNetConfig;
     use burn::module::Module;
-    use burn::optim::{GradientsParams, SgdConfig};
+    use burn::optim::GradientsParams;
     use burn::tensor::{Device, Distribution, Tensor, TensorData};
 
     fn random_inputs(n: usize, device: &Device) -> Vec<f32> {
@@ -801,22 +801,11 @@ mod tests {
         let n = 4;
         let x = random_inputs(n, &ad);
         let y = targets(n);
-        let sgd = Sgd {
-            momentum: 0.9,
-            dampening: 0.0,
-            weight_decay: 5e-4,
-            clip_norm: Some(1.0),
-        };
-        let mut optim = SgdConfig::new()
-            .with_momentum(Some(
-                burn::optim::momentum::MomentumConfig::new()
-                    .with_momentum(0.9)
-                    .with_dampening(0.0)
-                    .with_nesterov(false),
-            ))
-            .with_weight_decay(Some(burn::optim::decay::WeightDecayConfig::new(5e-4)))
-            .with_gradient_clipping(Some(burn::grad_clipping::GradientClippingConfig::Norm(1.0)))
-            .init();
+        // train's defaults (momentum 0.9 without dampening, weight decay 5e-4, clipping 1.0),
+        // through both engines' constructors.
+        let tc = crate::TrainConfig::new();
+        let sgd = Sgd::from_config(&tc);
+        let mut optim = tc.burn_sgd().init();
         let start = Params::from_burn(&net, &cfg).unwrap();
         let mut t = Trainee::new(start.clone()).unwrap();
         let mut velocity = None;

@@ -2,7 +2,7 @@
 //! an ellipsoid head with an ellipsoid nose (so every angle is observable), ray-cast exactly at
 //! known poses, written with `headpose_core`'s label, depth PNG and file-name conventions.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use glam::{DMat3, DVec3};
@@ -104,6 +104,22 @@ pub fn render(k: &Intrinsics, pose: &HeadPose, identity: u32, wall_mm: Option<f6
         }
     }
     img
+}
+
+/// The tests' tiny training set: `dir/data` with `frames` frames of `identities` heads (the
+/// [`SynthSpec`] defaults otherwise). Returns the folder.
+pub fn tiny_dataset(dir: &Path, frames: usize, identities: u32) -> Result<PathBuf> {
+    let data = dir.join("data");
+    std::fs::create_dir_all(&data).with_context(|| format!("creating {}", data.display()))?;
+    write_dataset(
+        &data,
+        &SynthSpec {
+            frames,
+            identities,
+            ..Default::default()
+        },
+    )?;
+    Ok(data)
 }
 
 /// Write a dataset folder: `labels.jsonl` plus one 16-bit depth PNG per frame.

@@ -32,7 +32,7 @@ use serde::{Deserialize, Serialize};
 use crate::backend::BackendKind;
 use crate::data::{self, AugmentConfig, CropStore, PairSampler, Source};
 use crate::fasttrain::{Example, Sgd, Trainee};
-use crate::infer::{Engine, FastNet, Params};
+use crate::infer::{Engine, Params};
 use crate::model::{HeadPoseNet, HeadPoseNetConfig};
 use crate::plot::{Panel, Series, save_panels};
 use crate::preprocess::INPUT_SIZE;
@@ -110,6 +110,23 @@ impl TrainConfig {
             LrSchedule::Exponential => self.lr_start * (self.lr_end / self.lr_start).powf(t),
             LrSchedule::Linear => self.lr_start + (self.lr_end - self.lr_start) * t,
         }
+    }
+
+    /// The optimiser as burn's SGD (`--engine burn`; [`crate::fasttrain::Sgd`] is the same
+    /// step for the fast engine).
+    pub fn burn_sgd(&self) -> SgdConfig {
+        SgdConfig::new()
+            .with_momentum(Some(
+                MomentumConfig::new()
+                    .with_momentum(self.momentum)
+                    .with_dampening(self.dampening)
+                    .with_nesterov(false),
+            ))
+            .with_weight_decay(Some(WeightDecayConfig::new(self.weight_decay as f32)))
+            .with_gradient_clipping(
+                self.grad_clip_norm
+                    .map(|n| GradientClippingConfig::Norm(n as f32)),
+            )
     }
 
     pub fn validate(&self) -> Result<()> {
@@ -269,28 +286,6 @@ fn target_rows(store: &CropStore, idx: &[usize], scale: f64) -> Vec<[f32; 3]> {
         .collect()
 }
 
-/// [`predict_frames`] on the fast CPU engine.
-pub fn predict_frames_fast(
-    net: &FastNet,
-    cfg: &HeadPoseNetConfig,
-    store: &CropStore,
-    idx: &[usize],
-) -> Vec<[f64; 3]> {
-    let mut out = Vec::with_capacity(idx.len());
-    for chunk in idx.chunks(256) {
-        let inputs: Vec<f32> = chunk
-            .par_iter()
-            .flat_map_iter(|&i| store.input(i))
-            .collect();
-        out.extend(
-            net.forward_batch(&inputs)
-                .into_iter()
-                .map(|r| r.map(|v| v as f64 * cfg.angle_scale_deg)),
-        );
-    }
-    out
-}
-
 /// What takes the training steps: burn's autodiff and optimiser, or the fast CPU engine.
 enum Learner {
     Burn {
@@ -384,7 +379,13 @@ impl Learner {
         idx: &[usize],
     ) -> Result<Vec<[f64; 3]>> {
         match self {
-            Learner::Fast { t, .. } => Ok(predict_frames_fast(t.engine(), cfg, store, idx)),
+            Learner::Fast { t, .. } => Ok(crate::eval::predict_frames_fast(
+                t.engine(),
+                cfg,
+                store,
+                idx,
+                None,
+            )),
             Learner::Burn { net, device, .. } => {
                 predict_frames(&net.valid(), cfg, store, idx, device, None)
             }
@@ -671,26 +672,12 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
             velocity: None,
             template: cfg.model.init(&device),
         },
-        Engine::Burn => {
-            let sgd = SgdConfig::new()
-                .with_momentum(Some(
-                    MomentumConfig::new()
-                        .with_momentum(cfg.momentum)
-                        .with_dampening(cfg.dampening)
-                        .with_nesterov(false),
-                ))
-                .with_weight_decay(Some(WeightDecayConfig::new(cfg.weight_decay as f32)))
-                .with_gradient_clipping(
-                    cfg.grad_clip_norm
-                        .map(|n| GradientClippingConfig::Norm(n as f32)),
-                );
-            Learner::Burn {
-                net,
-                optim: sgd.init(),
-                ad: ad.clone(),
-                device: device.clone(),
-            }
-        }
+        Engine::Burn => Learner::Burn {
+            net,
+            optim: cfg.burn_sgd().init(),
+            ad: ad.clone(),
+            device: device.clone(),
+        },
     };
     let start_epoch = log.epochs.len();
     if start_epoch > 0 {

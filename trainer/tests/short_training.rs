@@ -4,24 +4,14 @@
 use headpose_train::data::AugmentConfig;
 use headpose_train::eval::{evaluate, load_trained};
 use headpose_train::infer::Engine;
-use headpose_train::synth::{SynthSpec, write_dataset};
+use headpose_train::synth::tiny_dataset;
 use headpose_train::train::{TrainOptions, train};
 use headpose_train::{BackendKind, TrainConfig};
 
 #[test]
 fn short_training_learns_and_resumes() {
     let tmp = tempfile::tempdir().unwrap();
-    let data = tmp.path().join("data");
-    std::fs::create_dir_all(&data).unwrap();
-    write_dataset(
-        &data,
-        &SynthSpec {
-            frames: 192,
-            identities: 4,
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let data = tiny_dataset(tmp.path(), 192, 4).unwrap();
     let run = tmp.path().join("run");
     let cfg = TrainConfig::new()
         .with_epochs(8)
@@ -106,17 +96,7 @@ fn short_training_learns_and_resumes() {
 #[test]
 fn fast_and_burn_engines_train_alike() {
     let tmp = tempfile::tempdir().unwrap();
-    let data = tmp.path().join("data");
-    std::fs::create_dir_all(&data).unwrap();
-    write_dataset(
-        &data,
-        &SynthSpec {
-            frames: 96,
-            identities: 4,
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let data = tiny_dataset(tmp.path(), 96, 4).unwrap();
     let cfg = TrainConfig::new()
         .with_epochs(2)
         .with_batch_size(16)

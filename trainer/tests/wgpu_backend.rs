@@ -10,7 +10,7 @@ use burn::module::Module;
 use burn::tensor::{Device, Tensor, TensorData};
 use headpose_train::data::AugmentConfig;
 use headpose_train::eval::load_trained;
-use headpose_train::synth::{SynthSpec, write_dataset};
+use headpose_train::synth::tiny_dataset;
 use headpose_train::train::{TrainOptions, train};
 use headpose_train::{BackendKind, HeadPoseNet, HeadPoseNetConfig, TrainConfig};
 use rand::{Rng, SeedableRng};
@@ -161,17 +161,7 @@ fn short_training_on_wgpu_evaluates_alike_on_both_backends() {
         return;
     }
     let tmp = tempfile::tempdir().unwrap();
-    let data = tmp.path().join("data");
-    std::fs::create_dir_all(&data).unwrap();
-    write_dataset(
-        &data,
-        &SynthSpec {
-            frames: 64,
-            identities: 4,
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let data = tiny_dataset(tmp.path(), 64, 4).unwrap();
     let run = tmp.path().join("run");
     let cfg = TrainConfig::new()
         .with_epochs(2)
