@@ -951,8 +951,18 @@ fn v1_surfaces(view: &SceneView, d: &KinectV1Drawn, fb32: f32, r: &Region, wk: &
         let mut last = NO_TRIANGLE;
         let mut nrm = Vec3::ZERO;
         let (tri, z) = (&tri[sl..], &z[sl..]);
-        let (ray_x, nx, ny, nz) = (&ray_x[sl..e], &mut nx[sl..e], &mut ny[sl..e], &mut nz[sl..e]);
-        let (cos, acos, g, pr) = (&mut cos[sl..e], &mut acos[sl..e], &mut g[sl..e], &mut pr[sl..e]);
+        let (ray_x, nx, ny, nz) = (
+            &ray_x[sl..e],
+            &mut nx[sl..e],
+            &mut ny[sl..e],
+            &mut nz[sl..e],
+        );
+        let (cos, acos, g, pr) = (
+            &mut cos[sl..e],
+            &mut acos[sl..e],
+            &mut g[sl..e],
+            &mut pr[sl..e],
+        );
         let ns = e - sl;
         for x in 0..ns {
             let ti = tri[x];
@@ -1329,8 +1339,7 @@ fn v1_grazing(r: &Region, seed: u64, wk: &mut V1Work) {
     for (y, &(lo, hi)) in wk.jspans.iter().enumerate() {
         for li in y * w + lo..y * w + hi {
             let t = &wk.taps_j[li];
-            if t.bits & (TAP_SURFACE | TAP_GRAZING) != TAP_SURFACE | TAP_GRAZING
-                || !valid(wk.k[li])
+            if t.bits & (TAP_SURFACE | TAP_GRAZING) != TAP_SURFACE | TAP_GRAZING || !valid(wk.k[li])
             {
                 continue;
             }
@@ -1787,6 +1796,279 @@ mod tests {
         }
         for v in bits {
             assert_eq!(trunc_small(v), v as i32, "{v}");
+        }
+    }
+
+    /// Stage 0 as it was before it skipped lit wall: every per-pixel pass over whole rows.
+    fn v1_surfaces_full(
+        view: &SceneView,
+        d: &KinectV1Drawn,
+        fb32: f32,
+        r: &Region,
+        wk: &mut V1Work,
+    ) {
+        let t = view.target;
+        let iw = t.width as usize;
+        let (w, n) = (r.w, r.len());
+        let (fx, fy, cx, cy) = (
+            view.k.fx as f32,
+            view.k.fy as f32,
+            view.k.cx as f32,
+            view.k.cy as f32,
+        );
+        sized(&mut wk.taps, n);
+        sized(&mut wk.kraw, n);
+        wk.spans.clear();
+        let rows = &mut wk.rows;
+        rows.resize(w);
+        for x in 0..w {
+            rows.xf[x] = (x + r.x0) as f32;
+            rows.ray_x[x] = (rows.xf[x] - cx) / fx;
+        }
+        let wall_z = d.wall_mm as f32;
+        let wall_k = kinect_raw(d.wall_mm) as f32;
+        let (doff, c) = (kinect::DOFF as f32, kinect::C as f32);
+        let (a0, a1) = (
+            d.angle_start_deg.to_radians() as f32,
+            d.angle_end_deg.to_radians() as f32,
+        );
+        let cos_a0 = a0.cos();
+        let ramp = (a1 - a0).max(1e-3);
+        let th_max = 89f32.to_radians();
+        let z_min = d.z_min_mm;
+        let inv_z = t.inv_z();
+        for y in 0..r.h {
+            let gy = y + r.y0;
+            let g0 = gy * iw + r.x0;
+            let tri = &t.tri[g0..g0 + w];
+            let inv = &inv_z[g0..g0 + w];
+            let li0 = y * w;
+            // Every row buffer sliced to the row's length, so the loops below vectorise.
+            let (xf, ray_x) = (&rows.xf[..w], &rows.ray_x[..w]);
+            let (z, xp, kz) = (&mut rows.z[..w], &mut rows.xp[..w], &mut rows.kz[..w]);
+            let (nx, ny, nz) = (&mut rows.nx[..w], &mut rows.ny[..w], &mut rows.nz[..w]);
+            let (cos, acos) = (&mut rows.cos[..w], &mut rows.acos[..w]);
+            let (g, pr) = (&mut rows.g[..w], &mut rows.pr[..w]);
+            // Depth, projector-side position and raw disparity, every pixel (vectorised).
+            for x in 0..w {
+                let surf = tri[x] != NO_TRIANGLE;
+                // `RenderTarget::depth_at`.
+                let zs = if inv[x] > 0.0 { 1.0 / inv[x] } else { 0.0 };
+                let zi = if surf { zs } else { wall_z };
+                z[x] = zi;
+                xp[x] = xf[x] - fb32 / zi;
+                kz[x] = doff - c / zi;
+            }
+            // The shadow scan: a pixel is lit when nothing to its right projects left of it.
+            let kraw = &mut wk.kraw[li0..li0 + w];
+            let mut m = f32::INFINITY;
+            let (mut lo, mut hi) = (w, 0);
+            let mut any_surface = false;
+            for x in (0..w).rev() {
+                let wall = tri[x] == NO_TRIANGLE;
+                if xp[x] < m {
+                    m = xp[x];
+                    kraw[x] = if wall { wall_k } else { kz[x] };
+                } else {
+                    kraw[x] = INVALID;
+                }
+                if !wall || kraw[x] != wall_k {
+                    lo = x;
+                    hi = hi.max(x);
+                }
+                any_surface |= !wall;
+            }
+            wk.spans.push((lo, hi));
+            if !any_surface {
+                wk.taps[li0..li0 + w].fill(WALL_TAP);
+                continue;
+            }
+            // Normals: neighbouring pixels mostly share a triangle, so one normal a run.
+            let mut last = NO_TRIANGLE;
+            let mut nrm = Vec3::ZERO;
+            for x in 0..w {
+                let ti = tri[x];
+                if ti != NO_TRIANGLE && ti != last {
+                    last = ti;
+                    nrm = triangle_normal(view.verts_cam, &view.triangles[ti as usize]);
+                }
+                (nx[x], ny[x], nz[x]) = (nrm.x, nrm.y, nrm.z);
+            }
+            // Incidence cosine, `(-n . ray / |ray|).clamp(0, 1)` as glam computes it (vectorised).
+            let ry = (gy as f32 - cy) / fy;
+            for x in 0..w {
+                let ray = Vec3::new(ray_x[x], ry, 1.0);
+                let n = Vec3::new(nx[x], ny[x], nz[x]);
+                cos[x] = (-n.dot(ray) / ray.length()).clamp(0.0, 1.0);
+            }
+            // The angle, where the noise term or the grazing ramp needs it (libm).
+            for x in 0..w {
+                if tri[x] != NO_TRIANGLE && (cos[x] <= 0.995 || cos[x] < cos_a0) {
+                    acos[x] = cos[x].acos();
+                }
+            }
+            // Noise gain g = 1 + [NIL]'s grazing-angle term 1e-4 theta^2 / (pi/2 - theta)^2 (m,
+            // theta capped at 89 degrees, 0 below 5.7) / (sqrt(z) base(z)), and the grazing ramp
+            // (vectorised).
+            for x in 0..w {
+                let th = acos[x].min(th_max);
+                let q = std::f32::consts::FRAC_PI_2 - th;
+                let term = if cos[x] > 0.995 {
+                    0.0
+                } else {
+                    1e-4 * th * th / (q * q)
+                };
+                let zm = z[x] * 1e-3;
+                let base = 0.0012 + 0.0019 * (zm - 0.4) * (zm - 0.4);
+                g[x] = 1.0 + term / (zm.sqrt() * base);
+                pr[x] = ((acos[x] - a0) / ramp).clamp(0.0, 1.0);
+            }
+            let taps = &mut wk.taps[li0..li0 + w];
+            let mut last = NO_TRIANGLE;
+            let mut mat = Material::Other;
+            for x in 0..w {
+                let ti = tri[x];
+                if ti == NO_TRIANGLE {
+                    taps[x] = WALL_TAP;
+                    continue;
+                }
+                if ti != last {
+                    last = ti;
+                    mat = view.materials[ti as usize];
+                }
+                let mut bits = TAP_SURFACE;
+                if (z[x] as f64) < z_min {
+                    bits |= TAP_NEAR;
+                }
+                let grazing = cos[x] < cos_a0;
+                if grazing {
+                    bits |= TAP_GRAZING;
+                }
+                taps[x] = Tap {
+                    g: g[x],
+                    pr: if grazing { pr[x] } else { 0.0 },
+                    bits,
+                    mat,
+                };
+            }
+        }
+    }
+
+    fn same_taps(a: &Tap, b: &Tap) -> bool {
+        a.g.to_bits() == b.g.to_bits()
+            && a.pr.to_bits() == b.pr.to_bits()
+            && a.bits == b.bits
+            && a.mat == b.mat
+    }
+
+    #[test]
+    fn surfaces_on_the_row_spans_equal_the_full_rows() {
+        use crate::frame::pose_vertices;
+        use crate::raster::{Culling, rasterize};
+        use headpose_core::{EulerDeg, HeadPose};
+        let k = Intrinsics::KINECT_V1;
+        let head = crate::default_head::build(3);
+        // Two heads side by side (wall between surfaces in a row), one cut by the image's
+        // right edge, one at the left edge; turned so that shadows and grazing pixels occur.
+        let placements = [
+            (
+                EulerDeg {
+                    pitch: 10.0,
+                    yaw: -40.0,
+                    roll: 5.0,
+                },
+                glam::DVec3::new(-160.0, 0.0, 900.0),
+            ),
+            (
+                EulerDeg {
+                    pitch: -15.0,
+                    yaw: 60.0,
+                    roll: 0.0,
+                },
+                glam::DVec3::new(170.0, 40.0, 1200.0),
+            ),
+            (
+                EulerDeg {
+                    pitch: 0.0,
+                    yaw: 85.0,
+                    roll: 0.0,
+                },
+                glam::DVec3::new(560.0, -60.0, 1000.0),
+            ),
+            (
+                EulerDeg {
+                    pitch: 0.0,
+                    yaw: 0.0,
+                    roll: 20.0,
+                },
+                glam::DVec3::new(-520.0, 80.0, 1100.0),
+            ),
+        ];
+        let (mut verts, mut tris, mut mats) = (Vec::new(), Vec::new(), Vec::new());
+        for (e, c) in placements {
+            let mut cam = Vec::new();
+            pose_vertices(&HeadPose::from_euler(e, c), &head.positions, &mut cam);
+            let base = verts.len() as u32;
+            verts.extend(cam);
+            tris.extend(head.triangles.iter().map(|t| t.map(|i| i + base)));
+            mats.extend_from_slice(&head.materials);
+        }
+        let mut target = RenderTarget::new(k.width, k.height);
+        rasterize(&verts, &tris, &k, Culling::BackFaces, &mut target);
+        let view = SceneView {
+            target: &target,
+            verts_cam: &verts,
+            triangles: &tris,
+            materials: &mats,
+            k: &k,
+        };
+        let bounds = target.bounds().expect("drawn");
+        let (iw, ih) = (k.width as usize, k.height as usize);
+        for params in [KinectV1::default(), KinectV1::randomised()] {
+            for seed in 0..3 {
+                let d = params.draw(seed);
+                let fb = k.fx * d.baseline_mm;
+                for r in [
+                    Region::around(bounds, 11, 40, iw, ih),
+                    Region::around(bounds, 0, 0, iw, ih),
+                    Region {
+                        x0: 0,
+                        y0: 0,
+                        w: iw,
+                        h: ih,
+                    },
+                ] {
+                    let (mut a, mut b) = (V1Work::default(), V1Work::default());
+                    v1_surfaces(&view, &d, fb as f32, &r, &mut a);
+                    v1_surfaces_full(&view, &d, fb as f32, &r, &mut b);
+                    assert_eq!(a.spans, b.spans);
+                    let n = r.len();
+                    for i in 0..n {
+                        assert_eq!(a.kraw[i].to_bits(), b.kraw[i].to_bits(), "kraw at {i}");
+                        assert!(same_taps(&a.taps[i], &b.taps[i]), "tap at {i}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn unrolled_convolution_sums_in_the_same_order() {
+        let mut rng = FastRng::new(7);
+        for taps in 1..=19 {
+            let kern: Vec<f32> = (0..taps).map(|_| rng.uniform()).collect();
+            let w = 37;
+            let src: Vec<f32> = (0..w + taps).map(|_| rng.gauss()).collect();
+            let mut fast = vec![0f32; w];
+            convolve(&kern, &mut fast, |j| &src[j..j + w]);
+            let mut slow = vec![0f32; w];
+            for (j, kv) in kern.iter().enumerate() {
+                for (o, s) in slow.iter_mut().zip(&src[j..j + w]) {
+                    *o += kv * s;
+                }
+            }
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&fast), bits(&slow), "{taps} taps");
         }
     }
 }
