@@ -21,7 +21,7 @@
 use pulp::Simd;
 use rayon::prelude::*;
 
-use crate::infer::{FastNet, L, Params, layer};
+use crate::infer::{FastNet, L, Params, SimdLevel, layer};
 
 /// What the forward pass of one sample keeps for its backward pass.
 #[derive(Debug, Clone, Default)]
@@ -131,6 +131,12 @@ impl Trainee {
             .collect();
     }
 
+    /// The same trainee on another instruction set (tests).
+    pub fn with_simd(mut self, level: SimdLevel) -> Self {
+        self.net = self.net.with_simd(level);
+        self
+    }
+
     /// The inference engine for the current parameters (validation).
     pub fn engine(&self) -> &FastNet {
         &self.net
@@ -142,7 +148,7 @@ impl Trainee {
         tape.fit(&self.net, &self.sizes);
         work.fit(&self.net, &self.sizes);
         tape.input[..input.len()].copy_from_slice(input);
-        pulp::Arch::new().dispatch(Fwd {
+        self.net.simd.run(Fwd {
             net: &self.net,
             tape,
             rows: &mut work.rows,
@@ -154,7 +160,7 @@ impl Trainee {
     /// with respect to the three outputs.
     pub fn backward(&self, tape: &Tape, work: &mut Work, dy: [f32; 3], grads: &mut Params) {
         work.fit(&self.net, &self.sizes);
-        pulp::Arch::new().dispatch(Bwd {
+        self.net.simd.run(Bwd {
             t: self,
             tape,
             work,
@@ -231,7 +237,10 @@ impl Trainee {
     pub fn step(&mut self, sgd: &Sgd, lr: f32, grads: Params, velocity: &mut Option<Params>) {
         sgd.step(lr, &mut self.params, grads, velocity);
         // Shapes are unchanged, so the engine always rebuilds.
-        self.net = FastNet::from_params(&self.params).expect("unchanged shapes");
+        let level = self.net.simd;
+        self.net = FastNet::from_params(&self.params)
+            .expect("unchanged shapes")
+            .with_simd(level);
         self.pad_weights();
     }
 }
@@ -743,7 +752,12 @@ mod tests {
         let (ea, eb) = (ex(&xa, &ta), ex(&xb, &tb));
         let ra: Vec<Example<'_>> = ea.iter().map(|(x, y)| (&x[..], *y)).collect();
         let rb: Vec<Example<'_>> = eb.iter().map(|(x, y)| (&x[..], *y)).collect();
-        for siamese in [false, true] {
+        let levels = [SimdLevel::Best, SimdLevel::Avx2, SimdLevel::Scalar];
+        for (siamese, level) in [false, true]
+            .into_iter()
+            .flat_map(|s| levels.map(|l| (s, l)))
+        {
+            let t = t.clone().with_simd(level);
             let scale = 1.0 / n as f32;
             let (ours, loss) = t.gradients(&ra, siamese.then_some(&rb[..]), scale);
             let want = burn_grads(
@@ -757,8 +771,9 @@ mod tests {
             );
             let d = max_rel_diff(&ours, &want);
             assert!(
-                d < 2e-3,
-                "siamese {siamese}: gradients differ by {d} (relative to each tensor's largest)"
+                d < 1e-4,
+                "siamese {siamese}, {level:?}: gradients differ by {d} (relative to each tensor's \
+                 largest)"
             );
             assert!(loss.total > 0.0 && loss.total.is_finite());
             // Every tensor has a non-zero gradient (no layer skipped).

@@ -47,6 +47,34 @@ impl Engine {
     }
 }
 
+/// Which instruction set the engines run on: the best this CPU has (the default), or a lower one,
+/// so that tests run every code path (AVX-512, AVX2, scalar) on one machine.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum SimdLevel {
+    #[default]
+    Best,
+    /// AVX2 + FMA (scalar where the CPU lacks it).
+    Avx2,
+    Scalar,
+}
+
+impl SimdLevel {
+    /// Run `op` compiled for this level.
+    pub(crate) fn run<Op: pulp::WithSimd>(self, op: Op) -> Op::Output {
+        match self {
+            SimdLevel::Best => pulp::Arch::new().dispatch(op),
+            #[cfg(target_arch = "x86_64")]
+            SimdLevel::Avx2 => match pulp::x86::V3::try_new() {
+                Some(s) => Simd::vectorize(s, op),
+                None => Simd::vectorize(pulp::Scalar::new(), op),
+            },
+            #[cfg(not(target_arch = "x86_64"))]
+            SimdLevel::Avx2 => Simd::vectorize(pulp::Scalar::new(), op),
+            SimdLevel::Scalar => Simd::vectorize(pulp::Scalar::new(), op),
+        }
+    }
+}
+
 /// Shape of one layer of the engine: a convolution, or a fully connected layer as a 1x1
 /// convolution on a 1x1 feature map.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -337,6 +365,7 @@ pub struct FastNet {
     max_act: usize,
     /// Largest conv output row (pixels), for the row buffers.
     pub(crate) max_row: usize,
+    pub(crate) simd: SimdLevel,
 }
 
 fn values<const D: usize>(t: Tensor<D>) -> Result<(Vec<usize>, Vec<f32>)> {
@@ -380,7 +409,14 @@ impl FastNet {
             input_size: p.input_size,
             max_act,
             max_row,
+            simd: SimdLevel::Best,
         })
+    }
+
+    /// The same engine on another instruction set (tests).
+    pub fn with_simd(mut self, level: SimdLevel) -> Self {
+        self.simd = level;
+        self
     }
 
     /// Pixels of one input (`input_size`²).
@@ -399,7 +435,7 @@ impl FastNet {
         if scratch.rows.len() < self.max_row {
             scratch.rows.resize(self.max_row, [0.0; L]);
         }
-        pulp::Arch::new().dispatch(Fwd {
+        self.simd.run(Fwd {
             net: self,
             input,
             scratch,
@@ -896,6 +932,15 @@ mod tests {
             .try_to_vec::<f32>()
             .unwrap();
         let want = burn_forward(&net, &x, n, &device);
+        for level in [SimdLevel::Avx2, SimdLevel::Scalar] {
+            let other = fast.clone().with_simd(level).forward_batch(&x);
+            let d = other
+                .iter()
+                .flatten()
+                .zip(&want)
+                .fold(0.0f32, |m, (a, b)| m.max((a - b).abs()));
+            assert!(d < 1e-4, "{level:?}: max abs diff {d}");
+        }
         let got = fast.forward_batch(&x);
         let mut scratch = Scratch::default();
         let mut worst = 0.0f32;
