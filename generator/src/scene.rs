@@ -390,6 +390,12 @@ impl NeckBend {
 
     /// The bent position of a head-frame point.
     pub fn apply(&self, p: Vec3) -> Vec3 {
+        // Most of the head lies above the ramp, where the weight is exactly 0: test that before
+        // the division and the cubic of `weight` (`x <= 10` makes `x - 10 <= 0`, clamped to 0).
+        let jaw = self.jaw_y0 + self.jaw_slope * (p.z - self.chin_z);
+        if p.y - jaw <= 10.0 {
+            return p;
+        }
         let w = self.weight(p);
         if w <= 0.0 {
             return p;
@@ -1739,5 +1745,34 @@ mod tests {
         );
         // About 1 ms in the test profile (opt-level 1) on a loaded 2-core machine; generous bound.
         assert!(per < 8e-3, "{per} s per scene");
+    }
+
+    #[test]
+    fn neck_bend_shortcut_above_the_jaw_changes_nothing() {
+        let b = NeckBend {
+            pivot: Vec3::new(0.0, 120.0, 70.0),
+            rotation: Quat::from_rotation_x(0.3),
+            jaw_y0: 40.0,
+            jaw_slope: 0.4,
+            chin_z: -60.0,
+        };
+        // The bend as `weight` alone defines it.
+        let full = |p: Vec3| {
+            let w = b.weight(p);
+            if w <= 0.0 {
+                return p;
+            }
+            b.pivot + Quat::IDENTITY.slerp(b.rotation, w) * (p - b.pivot)
+        };
+        for (i, p) in head().positions.iter().enumerate() {
+            // The mesh, and the mesh shifted down through the ramp and below it.
+            for dy in [0.0, 40.0, 75.0, 120.0] {
+                let q = *p + Vec3::new(0.0, dy + 0.37 * (i % 7) as f32, 0.0);
+                assert_eq!(
+                    b.apply(q).to_array().map(f32::to_bits),
+                    full(q).to_array().map(f32::to_bits)
+                );
+            }
+        }
     }
 }
