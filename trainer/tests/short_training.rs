@@ -91,17 +91,21 @@ fn short_training_learns_and_resumes() {
 }
 
 /// The fast CPU engine (the default on flex) and burn's autodiff take the same steps: on the
-/// same data, seed and schedule their losses and validation errors agree closely, and a run
-/// refuses to resume with the other engine.
+/// same data, seed and schedule their losses agree within 1e-3 (measured: 1e-7) and validation
+/// errors within 0.05 degrees (measured: 4e-5), and a run refuses to resume with the other
+/// engine.
 #[test]
 fn fast_and_burn_engines_train_alike() {
     let tmp = tempfile::tempdir().unwrap();
     let data = tiny_dataset(tmp.path(), 96, 4).unwrap();
+    // A small learning rate: max-pool ties (flat regions of these analytic heads) send the
+    // gradient to different but equally valid inputs in the two engines, and at large steps
+    // such differences grow chaotically over a few epochs.
     let cfg = TrainConfig::new()
         .with_epochs(2)
         .with_batch_size(16)
-        .with_lr_start(0.05)
-        .with_lr_end(0.01)
+        .with_lr_start(0.01)
+        .with_lr_end(0.005)
         .with_val_fraction(0.25);
     let run = |engine: Engine, name: &str| {
         let opts = TrainOptions {
@@ -121,7 +125,7 @@ fn fast_and_burn_engines_train_alike() {
     for (f, b) in fast.log.epochs.iter().zip(&burn.log.epochs) {
         let rel = (f.train_loss - b.train_loss).abs() / b.train_loss;
         assert!(
-            rel < 0.02,
+            rel < 1e-3,
             "epoch {}: loss {} vs {}",
             f.epoch,
             f.train_loss,
@@ -130,7 +134,7 @@ fn fast_and_burn_engines_train_alike() {
         for k in 0..3 {
             let d = (f.val_mae_deg[k] - b.val_mae_deg[k]).abs();
             assert!(
-                d < 0.1 + 0.02 * b.val_mae_deg[k],
+                d < 0.05,
                 "epoch {}: MAE {:?} vs {:?}",
                 f.epoch,
                 f.val_mae_deg,
