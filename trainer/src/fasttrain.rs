@@ -7,9 +7,10 @@
 //! (BENCHMARKS.md), most of it spent outside the arithmetic. Here one sample (or one Siamese
 //! pair) runs forward and backward on one thread, keeping its activations in cache:
 //! - the forward pass is the inference engine's, keeping each layer's output and, for the
-//!   pooled layers, the convolution outputs before the pool;
+//!   pooled layers, which input of each pool window was the maximum (a [`Tape`] a sample;
+//!   gradient buffers are per thread, a [`Work`]);
 //! - a pooled layer's output gradient reaches exactly one convolution output per pool window
-//!   and channel (its maximum, recorded by the forward pass), so its weight and input
+//!   and channel (its maximum), so its weight and input
 //!   gradients need a quarter of a dense backward's work: for each channel and kernel row, a
 //!   sum of input window rows weighted by those gradients, accumulated in registers
 //!   ([`gather`]); for each input window, a weighted sum of kernel rows;
