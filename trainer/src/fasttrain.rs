@@ -174,6 +174,9 @@ impl Trainee {
     /// every parameter, the loss multiplied by `scale` (1 / batch size for a mean), and the
     /// unscaled loss. Runs the batch in [`CHUNKS`] chunks in the current rayon pool, summed in
     /// order (deterministic whatever the thread count).
+    ///
+    /// # Panics
+    /// If `b` is not as long as `a`.
     pub fn gradients(
         &self,
         a: &[Example<'_>],
@@ -246,7 +249,8 @@ impl Trainee {
     }
 }
 
-/// Chunks a batch is cut into (a multiple of the usual 2-16 threads).
+/// Chunks a batch is cut into: enough to keep up to 16 threads busy (an even share on 2, 4, 8
+/// or 16), few enough that summing the chunks' gradients costs little.
 pub const CHUNKS: usize = 16;
 
 /// SGD with momentum, weight decay and per-tensor gradient-norm clipping, in burn's order
@@ -368,8 +372,9 @@ impl pulp::WithSimd for Bwd<'_> {
 }
 
 /// Floats of padding after every buffer the backward pass reads rows from (activations,
-/// weights), so that a row's last vector loads whole; its extra lanes are discarded.
-const PAD: usize = 16 * 12;
+/// weights), so that a row's last vector loads whole; its extra lanes are discarded. One
+/// AVX-512 vector would do; [`MAX_ACC`] of them leave room for changes to the row pieces.
+const PAD: usize = 16 * MAX_ACC;
 
 /// Most vectors [`gather`] keeps in registers (12 of AVX-512's 32).
 const MAX_ACC: usize = 12;
@@ -621,12 +626,12 @@ fn bwd<S: Simd>(
         } else {
             &[(0, 0)]
         };
-        for &(dy, dxo) in offsets {
+        for &(oy, ox) in offsets {
             for phase in 0..stride.min(so) {
                 for py in 0..so {
                     for px in (phase..so).step_by(stride) {
                         let q = py * so + px;
-                        let c = ((f * py + dy) * o + f * px + dxo) as u32;
+                        let c = ((f * py + oy) * o + f * px + ox) as u32;
                         let sqs = &sq[q * cout..][..cout];
                         let gqs = &gq[q * cout..][..cout];
                         terms.clear();

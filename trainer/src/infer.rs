@@ -114,8 +114,15 @@ impl Params {
             (&net.conv5, false),
         ];
         for (i, (c, pool)) in convs.into_iter().enumerate() {
-            if c.stride != [1, 1] || c.dilation != [1, 1] || c.groups != 1 {
-                bail!("conv{}: only stride 1, dilation 1, one group", i + 1);
+            let unpadded = matches!(
+                c.padding,
+                burn::nn::PaddingConfig2d::Valid | burn::nn::PaddingConfig2d::Explicit(0, 0, 0, 0)
+            );
+            if c.stride != [1, 1] || c.dilation != [1, 1] || c.groups != 1 || !unpadded {
+                bail!(
+                    "conv{}: only stride 1, dilation 1, one group, no padding",
+                    i + 1
+                );
             }
             let (d, w) = values(c.weight.val())?;
             let (cout, cin, k) = (d[0], d[1], d[2]);
@@ -506,7 +513,10 @@ impl pulp::WithSimd for Fwd<'_> {
 #[inline(always)]
 pub(crate) fn load<S: Simd, const V: usize>(x: &[f32; L]) -> [S::f32s; V] {
     let (head, _) = S::as_simd_f32s(&x[..]);
-    std::array::from_fn(|v| head[v])
+    // A copy, not `array::from_fn` (a closure: see [`act`]).
+    let mut out = [head[0]; V];
+    out.copy_from_slice(&head[..V]);
+    out
 }
 
 #[inline(always)]
@@ -684,20 +694,23 @@ const TINY: f32 = 4e-4;
 /// [`tanh_approx`] on a vector, the same operations in the same order.
 #[inline(always)]
 pub(crate) fn tanh_simd<S: Simd>(simd: S, x: S::f32s) -> S::f32s {
-    let k = |v: f32| simd.splat_f32s(v);
-    let c = simd.min_f32s(simd.max_f32s(x, k(-CLAMP)), k(CLAMP));
+    // Constants splatted one by one, not through a closure (see [`act`]).
+    let c = simd.min_f32s(
+        simd.max_f32s(x, simd.splat_f32s(-CLAMP)),
+        simd.splat_f32s(CLAMP),
+    );
     let x2 = simd.mul_f32s(c, c);
-    let mut p = simd.mul_add_f32s(x2, k(A13), k(A11));
+    let mut p = simd.mul_add_f32s(x2, simd.splat_f32s(A13), simd.splat_f32s(A11));
     for a in [A9, A7, A5, A3, A1] {
-        p = simd.mul_add_f32s(x2, p, k(a));
+        p = simd.mul_add_f32s(x2, p, simd.splat_f32s(a));
     }
     let p = simd.mul_f32s(c, p);
-    let mut q = simd.mul_add_f32s(x2, k(B6), k(B4));
+    let mut q = simd.mul_add_f32s(x2, simd.splat_f32s(B6), simd.splat_f32s(B4));
     for b in [B2, B0] {
-        q = simd.mul_add_f32s(x2, q, k(b));
+        q = simd.mul_add_f32s(x2, q, simd.splat_f32s(b));
     }
     let r = simd.div_f32s(p, q);
-    let small = simd.less_than_f32s(simd.abs_f32s(x), k(TINY));
+    let small = simd.less_than_f32s(simd.abs_f32s(x), simd.splat_f32s(TINY));
     simd.select_f32s(small, x, r)
 }
 

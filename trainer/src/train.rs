@@ -5,7 +5,8 @@
 //! - `train.json`: the [`TrainConfig`] (with the model config inside);
 //! - `model.json`: the [`HeadPoseNetConfig`], saved with the weights;
 //! - `best.bpk`: weights of the epoch with the lowest validation MAE (burnpack);
-//! - `last.bpk`, `last-optim.bpk`: the latest epoch's weights and optimiser state (resume);
+//! - `last.bpk` and the optimiser state, `last-velocity.bpk` (the fast engine) or
+//!   `last-optim.bpk` (burn's): the latest epoch's weights and SGD state (resume);
 //! - `log.json`: per-epoch loss, validation MAE, samples per second ([`TrainLog`]);
 //! - `run.json`: data folders, split, preprocessing ([`RunInfo`]);
 //! - `curves.png`: loss and validation MAE per epoch;
@@ -305,7 +306,8 @@ enum Learner {
 }
 
 impl Learner {
-    /// One step on anchors `a` (and partners `p` in Siamese mode): returns the summed loss.
+    /// One step on anchors `a` (and partners `p` in Siamese mode). `check` sees the batch's
+    /// summed loss before the parameters change and can stop the step (a diverged loss).
     #[allow(clippy::too_many_arguments)]
     fn step(
         &mut self,
@@ -445,14 +447,12 @@ impl Learner {
             },
             Learner::Fast { sgd, template, .. } => {
                 let params = Params::from_burn(&load(template.clone(), LAST)?, model)?;
-                let velocity = if out.join(LAST_VELOCITY).is_file() {
-                    Some(Params::from_burn(
-                        &load(template.clone(), LAST_VELOCITY)?,
-                        model,
-                    )?)
-                } else {
-                    None
-                };
+                // At least one step was taken, so the velocity must be there: starting it
+                // again from zero would silently change the run.
+                let velocity = Some(Params::from_burn(
+                    &load(template.clone(), LAST_VELOCITY)?,
+                    model,
+                )?);
                 Learner::Fast {
                     t: Trainee::new(params)?,
                     sgd,
@@ -546,8 +546,15 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
     // The device first: a backend that cannot start (no GPU adapter) fails before any file is
     // written.
     let device = opts.backend.device()?;
+    // A run being resumed keeps the engine it started with (its optimiser state is that
+    // engine's); a new run takes the backend's default.
+    let previous_engine = std::fs::read(opts.out.join(RUN_INFO))
+        .ok()
+        .and_then(|b| serde_json::from_slice::<RunInfo>(&b).ok())
+        .and_then(|i| <Engine as clap::ValueEnum>::from_str(&i.engine, false).ok());
     let engine = opts
         .engine
+        .or(previous_engine)
         .unwrap_or_else(|| crate::eval::default_engine(opts.backend));
     if engine == Engine::Fast && opts.backend != BackendKind::Flex {
         bail!(
@@ -584,9 +591,14 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
                 diffs.join("; ")
             );
         }
+        if let Ok(b) = std::fs::read(out.join(LOG)) {
+            log = serde_json::from_slice(&b).context("reading log.json")?;
+        }
         if let Ok(b) = std::fs::read(out.join(RUN_INFO)) {
             let info: RunInfo = serde_json::from_slice(&b).context("reading run.json")?;
-            if info.engine != engine.name() {
+            // Only a finished epoch leaves optimiser state behind that the other engine
+            // could not read.
+            if info.engine != engine.name() && !log.epochs.is_empty() {
                 bail!(
                     "{} was trained with --engine {}: rerun with --engine {} to resume it (the \
                      optimiser state of one engine does not carry over to the other), or choose \
@@ -605,9 +617,6 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
                     data_abs
                 );
             }
-        }
-        if let Ok(b) = std::fs::read(out.join(LOG)) {
-            log = serde_json::from_slice(&b).context("reading log.json")?;
         }
     }
     cfg.save(&cfg_path)

@@ -98,9 +98,9 @@ fn short_training_learns_and_resumes() {
 fn fast_and_burn_engines_train_alike() {
     let tmp = tempfile::tempdir().unwrap();
     let data = tiny_dataset(tmp.path(), 96, 4).unwrap();
-    // A small learning rate: max-pool ties (flat regions of these analytic heads) send the
-    // gradient to different but equally valid inputs in the two engines, and at large steps
-    // such differences grow chaotically over a few epochs.
+    // A small learning rate: the engines round differently (their sums run in other orders),
+    // which in flat regions of these analytic heads can flip which input of a pool window is
+    // the maximum; at large steps such differences grow chaotically over a few epochs.
     let cfg = TrainConfig::new()
         .with_epochs(2)
         .with_batch_size(16)
@@ -151,4 +151,11 @@ fn fast_and_burn_engines_train_alike() {
     };
     let err = train(&more, &opts).err().expect("must refuse").to_string();
     assert!(err.contains("--engine fast"), "{err}");
+    // Without --engine, rerunning a run keeps its own engine (burn's here, not flex's default).
+    let burn_opts = TrainOptions {
+        engine: None,
+        out: tmp.path().join("burn"),
+        ..opts
+    };
+    assert_eq!(train(&cfg, &burn_opts).unwrap().info.engine, "burn");
 }
