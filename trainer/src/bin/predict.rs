@@ -53,7 +53,7 @@ struct Args {
     #[arg(long, value_enum, default_value_t = BackendKind::Flex)]
     backend: BackendKind,
     /// Forward pass: `fast` (the CPU engine of `headpose_train::infer`, the default with
-    /// `--backend flex`: burn's outputs, ~3x faster) or `burn` (burn's forward on --backend,
+    /// `--backend flex`: burn's outputs, ~9x faster at batch 1 as measured in BENCHMARKS.md) or `burn` (burn's forward on --backend,
     /// the default on GPU backends).
     #[arg(long, value_enum)]
     engine: Option<Engine>,
