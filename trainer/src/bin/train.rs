@@ -83,9 +83,25 @@ struct Args {
     /// Share of identities held out for validation (split by identity, never by frame).
     #[arg(long, default_value_t = 0.15)]
     val_fraction: f64,
-    /// Turn augmentation off (patches, noise, crop jitter).
+    /// Turn augmentation off (patches, noise, crop jitter); overrides the flags below.
     #[arg(long)]
     no_augment: bool,
+    /// Probability of the paper's patch augmentation per sample (a sub-window at a corner, a
+    /// side or the centre, resized back) [default: the run config's, see trainer/README.md].
+    #[arg(long, value_name = "P")]
+    patch_prob: Option<f64>,
+    /// Smallest patch side as a fraction of the crop side.
+    #[arg(long, value_name = "F")]
+    patch_min: Option<f64>,
+    /// Crop-centre jitter, mm on the head plane (uniform in +-this, x and y).
+    #[arg(long, value_name = "MM")]
+    center_jitter: Option<f64>,
+    /// Crop-size jitter, a fraction (uniform in +-this).
+    #[arg(long, value_name = "F")]
+    scale_jitter: Option<f64>,
+    /// Gaussian depth noise added to the crop: sigma uniform in [0, this] mm.
+    #[arg(long, value_name = "MM")]
+    aug_noise: Option<f64>,
     #[arg(long, value_enum, default_value_t = BackendKind::Flex)]
     backend: BackendKind,
     /// What computes the training steps: `fast` (the hand-written CPU forward and backward of
@@ -121,7 +137,42 @@ fn run(a: Args) -> Result<()> {
     let augment = if a.no_augment {
         AugmentConfig::none()
     } else {
+        let d = AugmentConfig::new();
+        let check_in = |name: &str, v: f64, min: f64, max: f64| {
+            if v.is_finite() && (min..=max).contains(&v) {
+                Ok(v)
+            } else {
+                Err(anyhow::anyhow!("--{name} {v}: must lie in [{min}, {max}]"))
+            }
+        };
+        let check = |name: &str, v: f64, max: f64| check_in(name, v, 0.0, max);
         AugmentConfig::new()
+            .with_patch_prob(check(
+                "patch-prob",
+                a.patch_prob.unwrap_or(d.patch_prob),
+                1.0,
+            )?)
+            .with_patch_min(check_in(
+                "patch-min",
+                a.patch_min.unwrap_or(d.patch_min),
+                0.25,
+                1.0,
+            )?)
+            .with_center_jitter_mm(check(
+                "center-jitter",
+                a.center_jitter.unwrap_or(d.center_jitter_mm),
+                150.0,
+            )?)
+            .with_scale_jitter(check(
+                "scale-jitter",
+                a.scale_jitter.unwrap_or(d.scale_jitter),
+                0.5,
+            )?)
+            .with_noise_mm(check(
+                "aug-noise",
+                a.aug_noise.unwrap_or(d.noise_mm),
+                100.0,
+            )?)
     };
     let cfg = TrainConfig::new()
         .with_model(HeadPoseNetConfig::new())
