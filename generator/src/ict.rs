@@ -61,6 +61,11 @@ pub struct IctModel {
     pub expressions: Vec<(String, SparseDelta)>,
     /// Original (file) vertex index of each kept vertex, for landmarks such as the nose tip.
     pub source_index: Vec<u32>,
+    /// Kept-vertex indices of the rigid set every sampled person is aligned on (see
+    /// [`IctModel::sample_person`]): `idx_to_rigid_verts` of `vertex_indices.json` (skull,
+    /// forehead and nose bridge, which expressions leave alone), or every kept vertex where
+    /// that file is missing.
+    pub rigid: Vec<u32>,
 }
 
 impl IctModel {
@@ -177,12 +182,15 @@ impl IctModel {
                 reason: "no identityNNN.obj files found".into(),
             });
         }
+        let rigid =
+            rigid_vertices(&root, &remap)?.unwrap_or_else(|| (0..kept_src.len() as u32).collect());
         Ok(IctModel {
             root,
             neutral,
             identities,
             expressions,
             source_index: kept_src,
+            rigid,
         })
     }
 
@@ -191,7 +199,13 @@ impl IctModel {
         self.source_index.iter().position(|&v| v == original)
     }
 
-    /// A new person: `N + sum_i w_i (I_i - N)`, `w_i ~ N(0, scale^2)` clamped to +-3.
+    /// A new person: `N + sum_i w_i (I_i - N)`, `w_i ~ N(0, scale^2)` clamped to +-3, then moved
+    /// rigidly so that its rigid vertices best fit the neutral's (least squares). The identity
+    /// modes of the PCA model carry small rigid rotations: over persons 1000-1029 the fitted
+    /// rotation had a pitch std of 2.75 degrees (yaw 0.46, roll 0.49), and a network trained
+    /// without the alignment erred in pitch by 0.61 degrees per degree of it (per-person bias
+    /// correlation 0.66). Aligned, the head frame and so the pose label mean the same thing
+    /// for every person.
     pub fn sample_person<R: Rng>(&self, rng: &mut R, scale: f32) -> Vec<Vec3> {
         let w: Vec<f32> = (0..self.identities.len())
             .map(|_| {
@@ -205,6 +219,7 @@ impl IctModel {
                 *o += *d * *wi;
             }
         }
+        align_rigidly(&mut out, &self.neutral.positions, &self.rigid);
         out
     }
 
@@ -245,6 +260,90 @@ impl IctModel {
                 verts[i as usize] += *off * w;
             }
         }
+    }
+}
+
+/// Kept-vertex indices of `idx_to_rigid_verts` in `root/vertex_indices.json`; `None` where the
+/// file is missing (a folder of OBJs only), an error where it is there but unreadable.
+fn rigid_vertices(root: &Path, remap: &[u32]) -> Result<Option<Vec<u32>>, IctError> {
+    let path = root.join("vertex_indices.json");
+    if !path.is_file() {
+        return Ok(None);
+    }
+    let bad = |reason: String| IctError::Bad {
+        path: path.clone(),
+        reason,
+    };
+    let json: serde_json::Value =
+        serde_json::from_str(&read(&path)?).map_err(|e| bad(e.to_string()))?;
+    let list = json["idx_to_rigid_verts"]
+        .as_array()
+        .ok_or_else(|| bad("no idx_to_rigid_verts list".into()))?;
+    let mut kept = Vec::with_capacity(list.len());
+    for v in list {
+        let i = v
+            .as_u64()
+            .filter(|&i| (i as usize) < remap.len())
+            .ok_or_else(|| bad(format!("idx_to_rigid_verts: {v} is not a vertex index")))?;
+        let k = remap[i as usize];
+        if k != u32::MAX {
+            kept.push(k);
+        }
+    }
+    if kept.len() < 3 {
+        return Err(bad("fewer than 3 rendered rigid vertices".into()));
+    }
+    Ok(Some(kept))
+}
+
+/// Move `verts` rigidly (rotation and translation) so that the vertices `rigid` best fit the
+/// same vertices of `target` in the least-squares sense (Kabsch; the rotation is the orthogonal
+/// polar factor of the cross-covariance, by Newton's iteration). Left unchanged where the fit
+/// is degenerate.
+pub fn align_rigidly(verts: &mut [Vec3], target: &[Vec3], rigid: &[u32]) {
+    use glam::{DMat3, DVec3};
+    let n = rigid.len() as f64;
+    if rigid.len() < 3 {
+        return;
+    }
+    let centroid = |v: &[Vec3]| {
+        rigid
+            .iter()
+            .fold(DVec3::ZERO, |s, &i| s + v[i as usize].as_dvec3())
+            / n
+    };
+    let (cp, cq) = (centroid(verts), centroid(target));
+    // M = sum (q - cq)(p - cp)^T; the rotation R maximising sum q . R p is its polar factor.
+    let mut m = DMat3::ZERO;
+    for &i in rigid {
+        let p = verts[i as usize].as_dvec3() - cp;
+        let q = target[i as usize].as_dvec3() - cq;
+        m += DMat3::from_cols(q * p.x, q * p.y, q * p.z);
+    }
+    if m.determinant()
+        <= 1e-12
+            * m.to_cols_array()
+                .iter()
+                .map(|v| v.abs())
+                .sum::<f64>()
+                .powi(3)
+    {
+        return;
+    }
+    let mut r = m * (3.0 / m.to_cols_array().iter().map(|v| v * v).sum::<f64>().sqrt());
+    for _ in 0..60 {
+        let next = (r + r.inverse().transpose()) * 0.5;
+        let step = (next - r)
+            .to_cols_array()
+            .iter()
+            .fold(0f64, |a, v| a.max(v.abs()));
+        r = next;
+        if step < 1e-13 {
+            break;
+        }
+    }
+    for v in verts.iter_mut() {
+        *v = (r * (v.as_dvec3() - cp) + cq).as_vec3();
     }
 }
 
@@ -328,4 +427,81 @@ fn parse_neutral(text: &str, path: &Path) -> Result<(Vec<Vec3>, Vec<Vec<u32>>), 
         });
     }
     Ok((verts, faces))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::{DMat3, Quat};
+    use proptest::prelude::*;
+
+    fn cloud() -> Vec<Vec3> {
+        (0..200)
+            .map(|i| {
+                let t = i as f32 * 0.37;
+                Vec3::new(
+                    80.0 * t.sin(),
+                    60.0 * (1.3 * t).cos(),
+                    40.0 * (0.7 * t).sin(),
+                )
+            })
+            .collect()
+    }
+
+    proptest! {
+        #[test]
+        fn a_moved_copy_aligns_back_onto_the_original(
+            ax in -1.0f32..1.0, ay in -1.0f32..1.0, az in -1.0f32..1.0,
+            angle in 0.0f32..0.5, t in proptest::array::uniform3(-50.0f32..50.0),
+        ) {
+            let target = cloud();
+            let axis = Vec3::new(ax, ay, az + 2.0).normalize();
+            let q = Quat::from_axis_angle(axis, angle);
+            let mut moved: Vec<Vec3> = target.iter().map(|&p| q * p + Vec3::from(t)).collect();
+            // Align on every other point; all of them follow.
+            let rigid: Vec<u32> = (0..target.len() as u32).step_by(2).collect();
+            align_rigidly(&mut moved, &target, &rigid);
+            for (a, b) in moved.iter().zip(&target) {
+                prop_assert!((*a - *b).length() < 2e-3, "{a} vs {b}");
+            }
+        }
+    }
+
+    #[test]
+    fn an_aligned_deformed_copy_is_a_fixed_point() {
+        // A non-rigid deformation plus a 3 degree rotation: after one alignment a second one
+        // finds nothing left to move (the fitted rotation is the identity).
+        let target = cloud();
+        let rot = DMat3::from_rotation_x(3f64.to_radians());
+        let mut person: Vec<Vec3> = target
+            .iter()
+            .map(|&p| (rot * (p * Vec3::new(1.05, 0.97, 1.0)).as_dvec3()).as_vec3())
+            .collect();
+        let rigid: Vec<u32> = (0..target.len() as u32).collect();
+        align_rigidly(&mut person, &target, &rigid);
+        let once = person.clone();
+        align_rigidly(&mut person, &target, &rigid);
+        for (a, b) in person.iter().zip(&once) {
+            assert!((*a - *b).length() < 1e-3, "{a} vs {b}");
+        }
+        // And the first alignment did move it (by the rotation, about 4 mm at 80 mm).
+        let moved = once
+            .iter()
+            .zip(&target)
+            .map(|(a, p)| {
+                (*a - (rot * (*p * Vec3::new(1.05, 0.97, 1.0)).as_dvec3()).as_vec3()).length()
+            })
+            .fold(0f32, f32::max);
+        assert!(moved > 1.0, "{moved}");
+    }
+
+    #[test]
+    fn degenerate_fits_leave_the_vertices_alone() {
+        let mut v = vec![Vec3::ONE; 10];
+        let before = v.clone();
+        align_rigidly(&mut v, &[Vec3::ZERO; 10], &[0, 1, 2]);
+        assert_eq!(v, before);
+        align_rigidly(&mut v, &[Vec3::ZERO; 10], &[0, 1]);
+        assert_eq!(v, before);
+    }
 }
