@@ -66,6 +66,9 @@ pub struct IctModel {
     /// forehead and nose bridge, which expressions leave alone), or every kept vertex where
     /// that file is missing.
     pub rigid: Vec<u32>,
+    /// Kept-vertex indices of the eyeballs: a sampled person's eyeball centroid is put where
+    /// the neutral's is, the origin of the head frame (the midpoint between the eyes).
+    pub eyes: Vec<u32>,
 }
 
 impl IctModel {
@@ -184,6 +187,15 @@ impl IctModel {
         }
         let rigid =
             rigid_vertices(&root, &remap)?.unwrap_or_else(|| (0..kept_src.len() as u32).collect());
+        let mut eyes: Vec<u32> = neutral
+            .triangles
+            .iter()
+            .zip(&neutral.materials)
+            .filter(|(_, m)| **m == Material::Eye)
+            .flat_map(|(t, _)| *t)
+            .collect();
+        eyes.sort_unstable();
+        eyes.dedup();
         Ok(IctModel {
             root,
             neutral,
@@ -191,6 +203,7 @@ impl IctModel {
             expressions,
             source_index: kept_src,
             rigid,
+            eyes,
         })
     }
 
@@ -199,8 +212,9 @@ impl IctModel {
         self.source_index.iter().position(|&v| v == original)
     }
 
-    /// A new person: `N + sum_i w_i (I_i - N)`, `w_i ~ N(0, scale^2)` clamped to +-3, then moved
-    /// rigidly so that its rigid vertices best fit the neutral's (least squares). The identity
+    /// A new person: `N + sum_i w_i (I_i - N)`, `w_i ~ N(0, scale^2)` clamped to +-3, then rotated
+    /// so that its rigid vertices best fit the neutral's (least squares) and moved so that its
+    /// eyeball centroid lies where the neutral's does (the head-frame origin). The identity
     /// modes of the PCA model carry small rigid rotations: over persons 1000-1029 the fitted
     /// rotation had a pitch std of 2.75 degrees (yaw 0.46, roll 0.49), and a network trained
     /// without the alignment erred in pitch by 0.61 degrees per degree of it (per-person bias
@@ -220,6 +234,16 @@ impl IctModel {
             }
         }
         align_rigidly(&mut out, &self.neutral.positions, &self.rigid);
+        if !self.eyes.is_empty() {
+            let centroid = |v: &[Vec3]| {
+                self.eyes
+                    .iter()
+                    .fold(glam::DVec3::ZERO, |s, &i| s + v[i as usize].as_dvec3())
+                    / self.eyes.len() as f64
+            };
+            let shift = (centroid(&self.neutral.positions) - centroid(&out)).as_vec3();
+            out.iter_mut().for_each(|p| *p += shift);
+        }
         out
     }
 
