@@ -177,6 +177,9 @@ pub struct KinectV1 {
 /// neighbour-equality rate of 0.53 against the real 0.65), window invalid-share limit 0.5 and
 /// spread 16 raw (the 17 % / 8 limits eroded 4 px around every hole and step), grazing dropout
 /// from 78 to 89 degrees and eye seeds 0.02 (the face is almost hole-free in real frames).
+/// The noise fit predates the jitter's change to edges only (stage 2): now 0.35 gives an
+/// equality rate of 0.62 and a patch RMS of 0.92 mm, 0.5 gives 0.60 and 1.06 mm (real 0.65 and
+/// 1.07), both within the report's tolerance, so it was left alone.
 impl Default for KinectV1 {
     fn default() -> Self {
         let v = |x: f64| Range::new(x, x);
@@ -622,7 +625,7 @@ struct Tap {
 const TAP_SURFACE: u8 = 1;
 /// Nearer than the sensor's minimum depth.
 const TAP_NEAR: u8 = 2;
-/// Steeper than the start of the grazing-angle ramp: a stage 6 candidate.
+/// Lit more steeply than the start of the grazing-angle ramp: a stage 6 candidate.
 const TAP_GRAZING: u8 = 4;
 const WALL_TAP: Tap = Tap {
     g: 1.0,
@@ -877,6 +880,7 @@ fn v1_surfaces(view: &SceneView, d: &KinectV1Drawn, fb32: f32, r: &Region, wk: &
     let cos_a0 = a0.cos();
     let ramp = (a1 - a0).max(1e-3);
     let th_max = 89f32.to_radians();
+    let bl = d.baseline_mm as f32;
     let z_min = d.z_min_mm;
     let inv_z = t.inv_z();
     for y in 0..r.h {
@@ -963,6 +967,7 @@ fn v1_surfaces(view: &SceneView, d: &KinectV1Drawn, fb32: f32, r: &Region, wk: &
             &mut g[sl..e],
             &mut pr[sl..e],
         );
+        let cosp = &mut rows.cosp[sl..e];
         let ns = e - sl;
         for x in 0..ns {
             let ti = tri[x];
@@ -972,22 +977,32 @@ fn v1_surfaces(view: &SceneView, d: &KinectV1Drawn, fb32: f32, r: &Region, wk: &
             }
             (nx[x], ny[x], nz[x]) = (nrm.x, nrm.y, nrm.z);
         }
-        // Incidence cosine, `(-n . ray / |ray|).clamp(0, 1)` as glam computes it (vectorised).
+        // Incidence cosine, `(-n . ray / |ray|).clamp(0, 1)` as glam computes it, of the camera
+        // ray (the [NIL] noise term) and of the projector ray (vectorised). Stage 6's grazing
+        // dropout uses the projector's: the pattern stretches and thins where the projector's
+        // light grazes the surface (kinect.md 1.5), and with the projector 75 mm to the right the
+        // right-hand flank of a near surface is lit about 5 degrees less obliquely than the
+        // camera sees it, the left-hand flank more (up to its shadow). With the camera's angle
+        // the right-hand limbs of faces, ears and hair lost pixels to the ramp, which left gaps
+        // right of near steps (a shadow asymmetry of 0.11 against Biwi's 0.98).
         let ry = (gy as f32 - cy) / fy;
         for x in 0..ns {
             let ray = Vec3::new(ray_x[x], ry, 1.0);
             let n = Vec3::new(nx[x], ny[x], nz[x]);
             cos[x] = (-n.dot(ray) / ray.length()).clamp(0.0, 1.0);
+            let pray = Vec3::new(ray_x[x] * z[x] - bl, ry * z[x], z[x]);
+            cosp[x] = (-n.dot(pray) / pray.length()).clamp(0.0, 1.0);
         }
-        // The angle, where the noise term or the grazing ramp needs it (libm).
+        // The camera's angle, where the noise term needs it (libm).
         for x in 0..ns {
-            if tri[x] != NO_TRIANGLE && (cos[x] <= 0.995 || cos[x] < cos_a0) {
+            if tri[x] != NO_TRIANGLE && cos[x] <= 0.995 {
                 acos[x] = cos[x].acos();
             }
         }
         // Noise gain g = 1 + [NIL]'s grazing-angle term 1e-4 theta^2 / (pi/2 - theta)^2 (m,
-        // theta capped at 89 degrees, 0 below 5.7) / (sqrt(z) base(z)), and the grazing ramp
-        // (vectorised). Values at wall pixels are never read.
+        // theta capped at 89 degrees, 0 below 5.7) / (sqrt(z) base(z)) (vectorised), then the
+        // grazing ramp in the projector's angle where it starts. Values at wall pixels are never
+        // read.
         for x in 0..ns {
             let th = acos[x].min(th_max);
             let q = std::f32::consts::FRAC_PI_2 - th;
@@ -999,7 +1014,13 @@ fn v1_surfaces(view: &SceneView, d: &KinectV1Drawn, fb32: f32, r: &Region, wk: &
             let zm = z[x] * 1e-3;
             let base = 0.0012 + 0.0019 * (zm - 0.4) * (zm - 0.4);
             g[x] = 1.0 + term / (zm.sqrt() * base);
-            pr[x] = ((acos[x] - a0) / ramp).clamp(0.0, 1.0);
+        }
+        for x in 0..ns {
+            pr[x] = if tri[x] != NO_TRIANGLE && cosp[x] < cos_a0 {
+                ((cosp[x].acos() - a0) / ramp).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
         }
         taps[..sl].fill(WALL_TAP);
         taps[e..].fill(WALL_TAP);
@@ -1020,7 +1041,7 @@ fn v1_surfaces(view: &SceneView, d: &KinectV1Drawn, fb32: f32, r: &Region, wk: &
             if (z[x] as f64) < z_min {
                 bits |= TAP_NEAR;
             }
-            let grazing = cos[x] < cos_a0;
+            let grazing = cosp[x] < cos_a0;
             if grazing {
                 bits |= TAP_GRAZING;
             }
@@ -1046,6 +1067,7 @@ struct RowWork {
     ny: Vec<f32>,
     nz: Vec<f32>,
     cos: Vec<f32>,
+    cosp: Vec<f32>,
     acos: Vec<f32>,
     g: Vec<f32>,
     pr: Vec<f32>,
@@ -1063,6 +1085,7 @@ impl RowWork {
             &mut self.ny,
             &mut self.nz,
             &mut self.cos,
+            &mut self.cosp,
             &mut self.acos,
             &mut self.g,
             &mut self.pr,
@@ -1072,8 +1095,18 @@ impl RowWork {
     }
 }
 
-/// Stage 2: lateral jitter, nearest neighbour, or bilinear where all four taps agree within one
-/// raw step (never mixing depths across an edge). The surface record follows the nearest tap.
+/// Stage 2: lateral jitter, as an uncertainty of where depth edges lie: a pixel whose jittered
+/// position falls on its own continuous surface (the four taps around the position and the pixel
+/// itself within `STEP_K` of each other) keeps its own disparity; elsewhere (at steps, shadows
+/// and silhouettes) it takes the nearest tap's (never mixing depths across an edge). The surface
+/// record follows the nearest tap.
+///
+/// Moving every pixel's sample by its own i.i.d. offset inside a smooth surface would be
+/// unphysical for a block matcher, whose neighbouring 9x9 windows share most of their pixels (the
+/// lateral error of neighbours is nearly the same): on a slope of `s` raw units a pixel it turns
+/// the neighbour difference `s` into `s (1 + N(0, 0.7))`, which with the kinect.md defaults gave
+/// 2.4x the real share of neighbours 2 raw steps apart and 4x the share 3 apart (`gen stats`
+/// against the Biwi fixtures), and lowered the equality rate the noise level was fitted to.
 #[inline(never)]
 fn v1_jitter(r: &Region, js: f32, wall_k: f32, seed: u64, wk: &mut V1Work) {
     let (w, h, n) = (r.w, r.h, r.len());
@@ -1108,22 +1141,18 @@ fn v1_jitter(r: &Region, js: f32, wall_k: f32, seed: u64, wk: &mut V1Work) {
         // (vectorised).
         let yf = y as f32;
         let (xf, gx, gy) = (&j.xf[..w], &j.gx[..w], &j.gy[..w]);
-        let (ax, ay) = (&mut j.ax[..w], &mut j.ay[..w]);
         let (fx0s, fy0s) = (&mut j.fx0[..w], &mut j.fy0[..w]);
         let (nxs, nys) = (&mut j.nx[..w], &mut j.ny[..w]);
         for x in lo..hi {
             let sx = (xf[x] + FastRng::gauss_of(gx[x]) * js).max(0.0).min(wmax);
             let sy = (yf + FastRng::gauss_of(gy[x]) * js).max(0.0).min(hmax);
-            let (fx0, fy0) = (trunc_small(sx), trunc_small(sy));
-            ax[x] = sx - fx0 as f32;
-            ay[x] = sy - fy0 as f32;
-            fx0s[x] = fx0;
-            fy0s[x] = fy0;
+            fx0s[x] = trunc_small(sx);
+            fy0s[x] = trunc_small(sy);
             nxs[x] = trunc_small(sx + 0.5);
             nys[x] = trunc_small(sy + 0.5);
         }
-        // Nearest neighbour, or bilinear where all four taps agree within one raw step (never
-        // mixing depths across an edge).
+        // The pixel's own disparity where the position stays on its continuous surface, else
+        // the nearest tap's.
         for x in lo..hi {
             let (fx0, fy0) = (j.fx0[x] as usize, j.fy0[x] as usize);
             let (fx1, fy1) = ((fx0 + 1).min(w - 1), (fy0 + 1).min(h - 1));
@@ -1137,11 +1166,10 @@ fn v1_jitter(r: &Region, js: f32, wall_k: f32, seed: u64, wk: &mut V1Work) {
             let hi = max_k(max_k(taps4[0], taps4[1]), max_k(taps4[2], taps4[3]));
             let li = y * w + x;
             let ni = j.ny[x] as usize * w + j.nx[x] as usize;
-            k[li] = if lo > INVALID && hi - lo <= 1.0 {
-                let (ax, ay) = (j.ax[x], j.ay[x]);
-                let top = taps4[0] + (taps4[1] - taps4[0]) * ax;
-                let bot = taps4[2] + (taps4[3] - taps4[2]) * ax;
-                top + (bot - top) * ay
+            let own = kraw[li];
+            // An invalid `own` is -inf: its difference is never within the step limit.
+            k[li] = if lo > INVALID && hi - lo <= STEP_K && (own - taps4[0]).abs() <= STEP_K {
+                own
             } else {
                 kraw[ni]
             };
@@ -1156,8 +1184,6 @@ struct JitterWork {
     xf: Vec<f32>,
     gx: Vec<u32>,
     gy: Vec<u32>,
-    ax: Vec<f32>,
-    ay: Vec<f32>,
     fx0: Vec<i32>,
     fy0: Vec<i32>,
     nx: Vec<i32>,
@@ -1170,9 +1196,6 @@ impl JitterWork {
         self.xf.extend((0..w).map(|x| x as f32));
         for v in [&mut self.gx, &mut self.gy] {
             refill(v, w, 0);
-        }
-        for v in [&mut self.ax, &mut self.ay] {
-            refill(v, w, 0.0);
         }
         for v in [&mut self.fx0, &mut self.fy0, &mut self.nx, &mut self.ny] {
             refill(v, w, 0);
@@ -1330,7 +1353,8 @@ fn v1_windows(r: &Region, d: &KinectV1Drawn, win: usize, wk: &mut V1Work) {
     }
 }
 
-/// Stage 6: grazing-angle dropout (a ramp in the incidence angle), seeds dilated by one pixel.
+/// Stage 6: grazing-angle dropout (a ramp in the projector's incidence angle, see
+/// [`v1_surfaces`]), seeds dilated by one pixel.
 #[inline(never)]
 fn v1_grazing(r: &Region, seed: u64, wk: &mut V1Work) {
     let (w, h) = (r.w, r.h);
@@ -1835,6 +1859,7 @@ mod tests {
         let cos_a0 = a0.cos();
         let ramp = (a1 - a0).max(1e-3);
         let th_max = 89f32.to_radians();
+        let bl = d.baseline_mm as f32;
         let z_min = d.z_min_mm;
         let inv_z = t.inv_z();
         for y in 0..r.h {
@@ -1896,10 +1921,13 @@ mod tests {
             }
             // Incidence cosine, `(-n . ray / |ray|).clamp(0, 1)` as glam computes it (vectorised).
             let ry = (gy as f32 - cy) / fy;
+            let mut cosp = vec![0f32; w];
             for x in 0..w {
                 let ray = Vec3::new(ray_x[x], ry, 1.0);
                 let n = Vec3::new(nx[x], ny[x], nz[x]);
                 cos[x] = (-n.dot(ray) / ray.length()).clamp(0.0, 1.0);
+                let pray = Vec3::new(ray_x[x] * z[x] - bl, ry * z[x], z[x]);
+                cosp[x] = (-n.dot(pray) / pray.length()).clamp(0.0, 1.0);
             }
             // The angle, where the noise term or the grazing ramp needs it (libm).
             for x in 0..w {
@@ -1921,7 +1949,11 @@ mod tests {
                 let zm = z[x] * 1e-3;
                 let base = 0.0012 + 0.0019 * (zm - 0.4) * (zm - 0.4);
                 g[x] = 1.0 + term / (zm.sqrt() * base);
-                pr[x] = ((acos[x] - a0) / ramp).clamp(0.0, 1.0);
+                pr[x] = if tri[x] != NO_TRIANGLE && cosp[x] < cos_a0 {
+                    ((cosp[x].acos() - a0) / ramp).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
             }
             let taps = &mut wk.taps[li0..li0 + w];
             let mut last = NO_TRIANGLE;
@@ -1940,7 +1972,7 @@ mod tests {
                 if (z[x] as f64) < z_min {
                     bits |= TAP_NEAR;
                 }
-                let grazing = cos[x] < cos_a0;
+                let grazing = cosp[x] < cos_a0;
                 if grazing {
                     bits |= TAP_GRAZING;
                 }
