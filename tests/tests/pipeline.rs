@@ -146,3 +146,32 @@ fn gen_train_eval_predict() {
         ],
     );
 }
+
+#[test]
+fn out_of_range_augmentation_flags_are_refused_by_name() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    for (flag, value) in [
+        ("--patch-prob", "1.5"),
+        ("--patch-min", "0.1"),
+        ("--center-jitter", "-1"),
+        ("--scale-jitter", "NaN"),
+        ("--aug-noise", "1000"),
+    ] {
+        // `--flag=value`: clap would read a bare `-1` as a flag.
+        let arg = format!("{flag}={value}");
+        let err = fails(
+            "train",
+            &[
+                "--synthetic",
+                "--data",
+                s(tmp.path()),
+                "--out",
+                s(&out),
+                &arg,
+            ],
+        );
+        assert!(err.contains(flag), "{flag} {value}: {err}");
+    }
+    assert!(!out.join("best.bpk").exists());
+}

@@ -138,41 +138,31 @@ fn run(a: Args) -> Result<()> {
         AugmentConfig::none()
     } else {
         let d = AugmentConfig::new();
-        let check_in = |name: &str, v: f64, min: f64, max: f64| {
-            if v.is_finite() && (min..=max).contains(&v) {
+        // A flag's value, or the default, checked against its range.
+        let pick = |name: &str, flag: Option<f64>, default: f64, (lo, hi): (f64, f64)| {
+            let v = flag.unwrap_or(default);
+            if v.is_finite() && (lo..=hi).contains(&v) {
                 Ok(v)
             } else {
-                Err(anyhow::anyhow!("--{name} {v}: must lie in [{min}, {max}]"))
+                Err(anyhow::anyhow!("--{name} {v}: must lie in [{lo}, {hi}]"))
             }
         };
-        let check = |name: &str, v: f64, max: f64| check_in(name, v, 0.0, max);
         AugmentConfig::new()
-            .with_patch_prob(check(
-                "patch-prob",
-                a.patch_prob.unwrap_or(d.patch_prob),
-                1.0,
-            )?)
-            .with_patch_min(check_in(
-                "patch-min",
-                a.patch_min.unwrap_or(d.patch_min),
-                0.25,
-                1.0,
-            )?)
-            .with_center_jitter_mm(check(
+            .with_patch_prob(pick("patch-prob", a.patch_prob, d.patch_prob, (0.0, 1.0))?)
+            .with_patch_min(pick("patch-min", a.patch_min, d.patch_min, (0.25, 1.0))?)
+            .with_center_jitter_mm(pick(
                 "center-jitter",
-                a.center_jitter.unwrap_or(d.center_jitter_mm),
-                150.0,
+                a.center_jitter,
+                d.center_jitter_mm,
+                (0.0, 150.0),
             )?)
-            .with_scale_jitter(check(
+            .with_scale_jitter(pick(
                 "scale-jitter",
-                a.scale_jitter.unwrap_or(d.scale_jitter),
-                0.5,
+                a.scale_jitter,
+                d.scale_jitter,
+                (0.0, 0.5),
             )?)
-            .with_noise_mm(check(
-                "aug-noise",
-                a.aug_noise.unwrap_or(d.noise_mm),
-                100.0,
-            )?)
+            .with_noise_mm(pick("aug-noise", a.aug_noise, d.noise_mm, (0.0, 100.0))?)
     };
     let cfg = TrainConfig::new()
         .with_model(HeadPoseNetConfig::new())
