@@ -235,13 +235,9 @@ impl IctModel {
         }
         align_rigidly(&mut out, &self.neutral.positions, &self.rigid);
         if !self.eyes.is_empty() {
-            let centroid = |v: &[Vec3]| {
-                self.eyes
-                    .iter()
-                    .fold(glam::DVec3::ZERO, |s, &i| s + v[i as usize].as_dvec3())
-                    / self.eyes.len() as f64
-            };
-            let shift = (centroid(&self.neutral.positions) - centroid(&out)).as_vec3();
+            let shift = (centroid(&self.neutral.positions, &self.eyes)
+                - centroid(&out, &self.eyes))
+            .as_vec3();
             out.iter_mut().for_each(|p| *p += shift);
         }
         out
@@ -320,23 +316,23 @@ fn rigid_vertices(root: &Path, remap: &[u32]) -> Result<Option<Vec<u32>>, IctErr
     Ok(Some(kept))
 }
 
+/// Mean of the vertices `idx` of `v` (in f64: thousands of vertices are summed).
+fn centroid(v: &[Vec3], idx: &[u32]) -> glam::DVec3 {
+    idx.iter()
+        .fold(glam::DVec3::ZERO, |s, &i| s + v[i as usize].as_dvec3())
+        / idx.len() as f64
+}
+
 /// Move `verts` rigidly (rotation and translation) so that the vertices `rigid` best fit the
 /// same vertices of `target` in the least-squares sense (Kabsch; the rotation is the orthogonal
 /// polar factor of the cross-covariance, by Newton's iteration). Left unchanged where the fit
 /// is degenerate.
 pub fn align_rigidly(verts: &mut [Vec3], target: &[Vec3], rigid: &[u32]) {
-    use glam::{DMat3, DVec3};
-    let n = rigid.len() as f64;
+    use glam::DMat3;
     if rigid.len() < 3 {
         return;
     }
-    let centroid = |v: &[Vec3]| {
-        rigid
-            .iter()
-            .fold(DVec3::ZERO, |s, &i| s + v[i as usize].as_dvec3())
-            / n
-    };
-    let (cp, cq) = (centroid(verts), centroid(target));
+    let (cp, cq) = (centroid(verts, rigid), centroid(target, rigid));
     // M = sum (q - cq)(p - cp)^T; the rotation R maximising sum q . R p is its polar factor.
     let mut m = DMat3::ZERO;
     for &i in rigid {
