@@ -1103,7 +1103,7 @@ impl RowWork {
 ///
 /// Moving every pixel's sample by its own i.i.d. offset inside a smooth surface would be
 /// unphysical for a block matcher, whose neighbouring 9x9 windows share most of their pixels (the
-/// lateral error of neighbours is nearly the same): on a slope of `s` raw units a pixel it turns
+/// lateral error of neighbours is nearly the same): on a slope of `s` raw units it turns
 /// the neighbour difference `s` into `s (1 + N(0, 0.7))`, which with the kinect.md defaults gave
 /// 2.4x the real share of neighbours 2 raw steps apart and 4x the share 3 apart (`gen stats`
 /// against the Biwi fixtures), and lowered the equality rate the noise level was fitted to.
@@ -1205,7 +1205,8 @@ impl JitterWork {
 
 /// The pixels `lo..hi` of row `y` whose jitter taps can reach a pixel that is not lit wall:
 /// the row spans of rows `y - reach..=y + reach` grown by `reach`, the farthest a tap lies from
-/// its pixel (jitter `js` px, draws within +-2 sqrt(3) sigma, plus the bilinear neighbour).
+/// its pixel (jitter `js` px, draws within +-2 sqrt(3) sigma, plus the far corner of the
+/// 2x2 cell of taps).
 fn jitter_span(spans: &[(usize, usize)], y: usize, h: usize, w: usize, js: f32) -> (usize, usize) {
     let reach = (js.abs() * 3.47).ceil() as usize + 1;
     let (mut lo, mut hi) = (w, 0);
@@ -1929,9 +1930,9 @@ mod tests {
                 let pray = Vec3::new(ray_x[x] * z[x] - bl, ry * z[x], z[x]);
                 cosp[x] = (-n.dot(pray) / pray.length()).clamp(0.0, 1.0);
             }
-            // The angle, where the noise term or the grazing ramp needs it (libm).
+            // The camera's angle, where the noise term needs it (libm).
             for x in 0..w {
-                if tri[x] != NO_TRIANGLE && (cos[x] <= 0.995 || cos[x] < cos_a0) {
+                if tri[x] != NO_TRIANGLE && cos[x] <= 0.995 {
                     acos[x] = cos[x].acos();
                 }
             }

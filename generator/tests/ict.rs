@@ -97,3 +97,31 @@ fn people_and_expressions_differ_and_obey_the_arkit_rule() {
         .fold(0.0f32, f32::max);
     assert!(moved > 20.0, "jawOpen moves vertices by {moved} mm");
 }
+
+#[test]
+fn sampled_people_share_the_neutral_head_frame() {
+    let Some(m) = model() else { return };
+    assert!(m.rigid.len() > 1000, "{} rigid vertices", m.rigid.len());
+    let centroid = |v: &[glam::Vec3], idx: &[u32]| {
+        idx.iter().map(|&i| v[i as usize]).sum::<glam::Vec3>() / idx.len() as f32
+    };
+    let eyes_neutral = centroid(&m.neutral.positions, &m.eyes);
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    for _ in 0..5 {
+        let person = m.sample_person(&mut rng, 1.0);
+        // Aligned: a second rigid fit onto the neutral finds nothing to rotate, so it only
+        // moves the person by the (small) translation between the rigid and eye anchors.
+        let mut again = person.clone();
+        headgen::ict::align_rigidly(&mut again, &m.neutral.positions, &m.rigid);
+        let shift = again[0] - person[0];
+        let worst = again
+            .iter()
+            .zip(&person)
+            .map(|(a, p)| (*a - *p - shift).length())
+            .fold(0f32, f32::max);
+        assert!(worst < 0.01, "a second fit still rotates by {worst} mm");
+        // And the eyes are where the neutral's are: the head-frame origin.
+        let d = (centroid(&person, &m.eyes) - eyes_neutral).length();
+        assert!(d < 1e-3, "eye centroid off by {d} mm");
+    }
+}

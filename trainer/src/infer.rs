@@ -32,7 +32,8 @@ pub(crate) const L: usize = 32;
 /// The default per backend is [`crate::eval::default_engine`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Engine {
-    /// This module's CPU engine (the default on the flex backend: burn's outputs, ~9x faster at batch 1 in BENCHMARKS.md's 04:57 run).
+    /// This module's CPU engine (the default on the flex backend: burn's outputs, ~9x faster
+    /// at batch 1 in BENCHMARKS.md's 04:57 run).
     Fast,
     /// burn's forward pass on the chosen `--backend` (the default on GPU backends).
     Burn,

@@ -53,8 +53,8 @@ struct Args {
     #[arg(long, value_enum, default_value_t = BackendKind::Flex)]
     backend: BackendKind,
     /// Forward pass: `fast` (the CPU engine of `headpose_train::infer`, the default with
-    /// `--backend flex`: burn's outputs, ~9x faster at batch 1 as measured in BENCHMARKS.md) or `burn` (burn's forward on --backend,
-    /// the default on GPU backends).
+    /// `--backend flex`: burn's outputs, ~9x faster at batch 1 as measured in BENCHMARKS.md)
+    /// or `burn` (burn's forward on --backend, the default on GPU backends).
     #[arg(long, value_enum)]
     engine: Option<Engine>,
     /// Measure instead of predicting: fast engine vs burn on --backend, batch 1 (this thread),
