@@ -383,6 +383,24 @@ mod tests {
         assert!(t.tri.iter().all(|&x| x == NO_TRIANGLE) && t.depth_mm().iter().all(|&z| z == 0.0));
     }
 
+    /// The smallest height (px) of triangle `t` projected on the screen: under half a pixel,
+    /// the face is seen edge-on.
+    fn screen_height_px(v: &[Vec3], t: &[u32; 3], k: &Intrinsics) -> f32 {
+        let p = t.map(|i| {
+            let q = v[i as usize];
+            glam::Vec2::new(
+                k.fx as f32 * q.x / q.z + k.cx as f32,
+                k.fy as f32 * q.y / q.z + k.cy as f32,
+            )
+        });
+        let area2 = (p[1] - p[0]).perp_dot(p[2] - p[0]).abs();
+        let longest = (p[1] - p[0])
+            .length()
+            .max((p[2] - p[1]).length())
+            .max((p[0] - p[2]).length());
+        area2 / longest
+    }
+
     /// A cube of half-size `s` at centre `c`, outward counter-clockwise winding.
     fn cube(c: Vec3, s: f32) -> (Vec<Vec3>, Vec<[u32; 3]>) {
         let mut v = Vec::new();
@@ -429,9 +447,14 @@ mod tests {
             for i in 0..96 * 72 {
                 if cull.tri[i] != NO_TRIANGLE {
                     prop_assert!(both.tri[i] != NO_TRIANGLE);
-                    // Grazing faces (a few tenths of a pixel tall) may tie with the far face
-                    // they meet, within the 1/256 px vertex snap.
-                    prop_assert!((cull.depth_at(i) - both.depth_at(i)).abs() < 0.05);
+                    let (dc, db) = (cull.depth_at(i), both.depth_at(i));
+                    // Two-sided rendering z-tests a superset of the triangles.
+                    prop_assert!(db <= dc + 1e-3, "two-sided depth {db} behind culled {dc}");
+                    // Elsewhere the two agree, except on grazing faces: the 1/256 px vertex
+                    // snap tilts a face a few hundredths of a pixel wide by millimetres, so
+                    // the far face it meets may win there.
+                    let grazing = screen_height_px(&v, &tris[cull.tri[i] as usize], &k) < 0.5;
+                    prop_assert!(grazing || (dc - db).abs() < 0.05, "culled {dc} two-sided {db}");
                 }
             }
             // The axis-aligned cube's silhouette: the union of its near face (z - s) and far face
