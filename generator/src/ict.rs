@@ -61,10 +61,9 @@ pub struct IctModel {
     pub expressions: Vec<(String, SparseDelta)>,
     /// Original (file) vertex index of each kept vertex, for landmarks such as the nose tip.
     pub source_index: Vec<u32>,
-    /// Kept-vertex indices of the rigid set every sampled person is aligned on (see
-    /// [`IctModel::sample_person`]): `idx_to_rigid_verts` of `vertex_indices.json` (skull,
-    /// forehead and nose bridge, which expressions leave alone), or every kept vertex where
-    /// that file is missing.
+    /// Kept-vertex indices of the surface every sampled person is aligned on (see
+    /// [`IctModel::sample_person`]): every vertex of the skin (face, scalp, neck stub), the
+    /// surface the depth camera and so the network see.
     pub rigid: Vec<u32>,
     /// Kept-vertex indices of the eyeballs: a sampled person's eyeball centroid is put where
     /// the neutral's is, the origin of the head frame (the midpoint between the eyes).
@@ -185,17 +184,14 @@ impl IctModel {
                 reason: "no identityNNN.obj files found".into(),
             });
         }
-        let rigid =
-            rigid_vertices(&root, &remap)?.unwrap_or_else(|| (0..kept_src.len() as u32).collect());
-        let mut eyes: Vec<u32> = neutral
-            .triangles
-            .iter()
-            .zip(&neutral.materials)
-            .filter(|(_, m)| **m == Material::Eye)
-            .flat_map(|(t, _)| *t)
-            .collect();
-        eyes.sort_unstable();
-        eyes.dedup();
+        let rigid = vertices_of(&neutral, Material::Skin);
+        let eyes = vertices_of(&neutral, Material::Eye);
+        if rigid.len() < 3 {
+            return Err(IctError::Bad {
+                path: root,
+                reason: "the neutral mesh has no skin to align people on".into(),
+            });
+        }
         Ok(IctModel {
             root,
             neutral,
@@ -213,13 +209,15 @@ impl IctModel {
     }
 
     /// A new person: `N + sum_i w_i (I_i - N)`, `w_i ~ N(0, scale^2)` clamped to +-3, then rotated
-    /// so that its rigid vertices best fit the neutral's (least squares) and moved so that its
-    /// eyeball centroid lies where the neutral's does (the head-frame origin). The identity
-    /// modes of the PCA model carry small rigid rotations: over persons 1000-1029 the fitted
-    /// rotation had a pitch std of 2.75 degrees (yaw 0.46, roll 0.49), and a network trained
-    /// without the alignment erred in pitch by 0.61 degrees per degree of it (per-person bias
-    /// correlation 0.66). Aligned, the head frame and so the pose label mean the same thing
-    /// for every person.
+    /// so that its skin best fits the neutral's (least squares) and moved so that its eyeball
+    /// centroid lies where the neutral's does (the head-frame origin). The identity modes of
+    /// the PCA model carry small rigid rotations: over persons 1000-1029 a fit of the
+    /// `idx_to_rigid_verts` set (skull, forehead, nose bridge) had a pitch std of 2.75 degrees,
+    /// and a network trained without alignment erred in pitch by 0.61 degrees per degree of it
+    /// (per-person bias correlation 0.66). Aligned on that set, the per-person bias still
+    /// followed the rotation left on the whole skin (std 0.96 degrees, correlation 0.75-0.78),
+    /// so the fit uses the whole skin: the surface the network sees. Aligned, the head frame and
+    /// so the pose label mean the same thing for every person.
     pub fn sample_person<R: Rng>(&self, rng: &mut R, scale: f32) -> Vec<Vec3> {
         let w: Vec<f32> = (0..self.identities.len())
             .map(|_| {
@@ -283,37 +281,18 @@ impl IctModel {
     }
 }
 
-/// Kept-vertex indices of `idx_to_rigid_verts` in `root/vertex_indices.json`; `None` where the
-/// file is missing (a folder of OBJs only), an error where it is there but unreadable.
-fn rigid_vertices(root: &Path, remap: &[u32]) -> Result<Option<Vec<u32>>, IctError> {
-    let path = root.join("vertex_indices.json");
-    if !path.is_file() {
-        return Ok(None);
-    }
-    let bad = |reason: String| IctError::Bad {
-        path: path.clone(),
-        reason,
-    };
-    let json: serde_json::Value =
-        serde_json::from_str(&read(&path)?).map_err(|e| bad(e.to_string()))?;
-    let list = json["idx_to_rigid_verts"]
-        .as_array()
-        .ok_or_else(|| bad("no idx_to_rigid_verts list".into()))?;
-    let mut kept = Vec::with_capacity(list.len());
-    for v in list {
-        let i = v
-            .as_u64()
-            .filter(|&i| (i as usize) < remap.len())
-            .ok_or_else(|| bad(format!("idx_to_rigid_verts: {v} is not a vertex index")))?;
-        let k = remap[i as usize];
-        if k != u32::MAX {
-            kept.push(k);
-        }
-    }
-    if kept.len() < 3 {
-        return Err(bad("fewer than 3 rendered rigid vertices".into()));
-    }
-    Ok(Some(kept))
+/// Sorted indices of the vertices of the triangles of material `m`.
+fn vertices_of(mesh: &Mesh, m: Material) -> Vec<u32> {
+    let mut v: Vec<u32> = mesh
+        .triangles
+        .iter()
+        .zip(&mesh.materials)
+        .filter(|(_, tm)| **tm == m)
+        .flat_map(|(t, _)| *t)
+        .collect();
+    v.sort_unstable();
+    v.dedup();
+    v
 }
 
 /// Mean of the vertices `idx` of `v` (in f64: thousands of vertices are summed).
