@@ -33,6 +33,13 @@ impl EulerDeg {
     pub fn as_array(&self) -> [f64; 3] {
         [self.pitch, self.yaw, self.roll]
     }
+
+    /// The pose of the mirror image (the depth image flipped left-right, and the head with it:
+    /// `S R S` with `S = diag(-1, 1, 1)` in both frames), under [`Convention::PROJECT`]:
+    /// rotations about x keep their sign, those about y and z change it, whatever their order.
+    pub fn mirrored(&self) -> EulerDeg {
+        EulerDeg::new(self.pitch, -self.yaw, -self.roll)
+    }
 }
 
 /// Euler-angle conventions in use for Biwi-style labels (datasets.md 1.7).
@@ -274,6 +281,17 @@ mod tests {
     }
 
     proptest! {
+        #[test]
+        fn mirrored_angles_are_the_mirrored_rotation(
+            p in -89.0f64..89.0, y in -89.0f64..89.0, r in -179.0f64..179.0,
+        ) {
+            let e = EulerDeg::new(p, y, r);
+            let s = DMat3::from_diagonal(DVec3::new(-1.0, 1.0, 1.0));
+            let want = s * Convention::PROJECT.to_matrix(e) * s;
+            let got = Convention::PROJECT.to_matrix(e.mirrored());
+            prop_assert!(geodesic_deg(&want, &got) < 1e-9);
+        }
+
         #[test]
         fn angles_matrix_round_trip(p in -89.0f64..89.0, y in -89.0f64..89.0, r in -179.0f64..179.0) {
             for conv in ALL {

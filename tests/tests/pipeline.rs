@@ -113,6 +113,16 @@ fn gen_train_eval_predict() {
         assert!(v.abs() <= 180.0);
     }
     assert!(overlay.is_file());
+    let mut mirrored_args = vec!["--model", s(&run), "--depth", s(&depth), "--center", &c];
+    mirrored_args.extend(["--overlay", s(&overlay), "--json", "--mirror-average"]);
+    let out = ok("predict", &mirrored_args);
+    let mirrored: serde_json::Value =
+        serde_json::from_str(out.trim()).unwrap_or_else(|e| panic!("{e}: {out}"));
+    assert_eq!(mirrored["mirror_average"], true, "{mirrored}");
+    assert_ne!(
+        mirrored["yaw"], pred["yaw"],
+        "mirror averaging changed nothing"
+    );
 
     // Bad input: clear errors, no panics.
     fails(

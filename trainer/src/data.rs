@@ -72,6 +72,16 @@ impl CropStore {
         preprocess::normalise(&preprocess::center_window(&self.crop(i)))
     }
 
+    /// [`CropStore::input`], mirrored left-right where `mirror` is set.
+    pub fn input_view(&self, i: usize, mirror: bool) -> Vec<f32> {
+        let x = self.input(i);
+        if mirror {
+            preprocess::mirror_input(&x, preprocess::INPUT_SIZE)
+        } else {
+            x
+        }
+    }
+
     /// Median of the centre offsets (see [`FrameMeta::center_offset_mm`]), 0 if unknown.
     pub fn median_center_offset(&self) -> f32 {
         let mut v: Vec<f32> = self

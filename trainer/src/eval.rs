@@ -15,6 +15,7 @@ use crate::data::CropStore;
 use crate::infer::{Engine, FastNet};
 use crate::model::{HeadPoseNet, HeadPoseNetConfig};
 use crate::plot::{Panel, Series, save_panels};
+use crate::preprocess;
 use crate::train::{self, BEST, MODEL_CONFIG, RUN_INFO, RunInfo};
 
 /// A trained network ready for inference.
@@ -26,6 +27,9 @@ pub struct Trained {
     /// The fast CPU engine's copy of the weights, when it computes the forward pass
     /// ([`Engine::Fast`]); `None`: burn's forward on `device`.
     pub fast: Option<FastNet>,
+    /// Average every prediction with the mirrored one of the mirrored input
+    /// ([`preprocess::mirror_input`]): test-time augmentation at twice the cost.
+    pub mirror_average: bool,
 }
 
 impl Trained {
@@ -38,8 +42,30 @@ impl Trained {
         }
     }
 
-    /// Network outputs (scaled angles) of `n` stacked 64x64 inputs.
+    /// Network outputs (scaled angles) of `n` stacked 64x64 inputs, averaged with those of the
+    /// mirrored inputs where [`Trained::mirror_average`] is set.
     pub fn predict(&self, inputs: Vec<f32>, n: usize) -> Result<Vec<[f32; 3]>> {
+        if !self.mirror_average {
+            return self.predict_plain(inputs, n);
+        }
+        let size = self.config.input_size;
+        let mirrored: Vec<f32> = inputs
+            .chunks_exact(size * size)
+            .flat_map(|x| preprocess::mirror_input(x, size))
+            .collect();
+        let plain = self.predict_plain(inputs, n)?;
+        let back = self.predict_plain(mirrored, n)?;
+        Ok(plain
+            .iter()
+            .zip(back)
+            .map(|(p, m)| {
+                let m = unmirror(m.map(f64::from));
+                std::array::from_fn(|k| 0.5 * (p[k] + m[k] as f32))
+            })
+            .collect())
+    }
+
+    fn predict_plain(&self, inputs: Vec<f32>, n: usize) -> Result<Vec<[f32; 3]>> {
         if let Some(f) = &self.fast {
             return Ok(f.forward_batch(&inputs));
         }
@@ -127,7 +153,14 @@ pub fn load_trained_with(run: &Path, backend: BackendKind, engine: Engine) -> Re
         info,
         device,
         fast,
+        mirror_average: false,
     })
+}
+
+/// Angles (pitch, yaw, roll, degrees or scaled) predicted on a mirrored input, mapped back to
+/// the unmirrored frame ([`EulerDeg::mirrored`] is its own inverse).
+pub fn unmirror(y: [f64; 3]) -> [f64; 3] {
+    EulerDeg::new(y[0], y[1], y[2]).mirrored().as_array()
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -221,6 +254,9 @@ pub struct Report {
     /// what a network that learnt nothing scores.
     pub mean_pose_baseline: Metrics,
     pub frames_per_sec: f64,
+    /// Whether predictions were averaged with those of the mirrored inputs.
+    #[serde(default)]
+    pub mirror_average: bool,
 }
 
 /// Evaluate a trained network on every frame of `store`.
@@ -230,16 +266,33 @@ pub fn evaluate(
     show_progress: bool,
 ) -> Result<(Report, Vec<[f64; 3]>)> {
     let idx: Vec<usize> = (0..store.len()).collect();
+    let passes = if t.mirror_average { 2 } else { 1 };
     let pb = if show_progress {
-        indicatif::ProgressBar::new(idx.len() as u64)
+        indicatif::ProgressBar::new((passes * idx.len()) as u64)
     } else {
         indicatif::ProgressBar::hidden()
     };
     let t0 = std::time::Instant::now();
-    let pred = match &t.fast {
-        Some(f) => predict_frames_fast(f, &t.config, store, &idx, Some(&pb)),
-        None => train::predict_frames(&t.net, &t.config, store, &idx, &t.device, Some(&pb))?,
+    let predict = |mirror: bool| match &t.fast {
+        Some(f) => Ok(predict_frames_fast(
+            f,
+            &t.config,
+            store,
+            &idx,
+            mirror,
+            Some(&pb),
+        )),
+        None => train::predict_frames(&t.net, &t.config, store, &idx, mirror, &t.device, Some(&pb)),
     };
+    let mut pred = predict(false)?;
+    if t.mirror_average {
+        for (p, m) in pred.iter_mut().zip(predict(true)?) {
+            let m = unmirror(m);
+            for k in 0..3 {
+                p[k] = 0.5 * (p[k] + m[k]);
+            }
+        }
+    }
     let fps = idx.len() as f64 / t0.elapsed().as_secs_f64();
     pb.finish_and_clear();
     let truth: Vec<[f64; 3]> = store
@@ -262,6 +315,7 @@ pub fn evaluate(
             metrics: metrics(&pred, &truth),
             mean_pose_baseline: baseline,
             frames_per_sec: fps,
+            mirror_average: t.mirror_average,
         },
         pred,
     ))
@@ -273,6 +327,7 @@ pub fn predict_frames_fast(
     cfg: &HeadPoseNetConfig,
     store: &CropStore,
     idx: &[usize],
+    mirror: bool,
     progress: Option<&indicatif::ProgressBar>,
 ) -> Vec<[f64; 3]> {
     use rayon::prelude::*;
@@ -282,7 +337,7 @@ pub fn predict_frames_fast(
         let part: Vec<[f64; 3]> = chunk
             .par_iter()
             .map_init(crate::infer::Scratch::default, |scr, &i| {
-                let y = f.forward(&store.input(i), scr);
+                let y = f.forward(&store.input_view(i, mirror), scr);
                 y.map(|v| v as f64 * s)
             })
             .collect();

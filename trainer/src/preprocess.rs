@@ -228,6 +228,15 @@ pub fn normalise(c: &Crop) -> Vec<f32> {
         .collect()
 }
 
+/// A network input (`size` x `size`, rows) flipped left-right about the crop centre, the head
+/// centre's pixel: the input of the mirrored head, whose pose is
+/// [`headpose_core::pose::EulerDeg::mirrored`].
+pub fn mirror_input(x: &[f32], size: usize) -> Vec<f32> {
+    x.chunks_exact(size)
+        .flat_map(|row| row.iter().rev().copied())
+        .collect()
+}
+
 /// The centre `INPUT_SIZE` window of a wide crop (a pixel-exact copy).
 pub fn center_window(wide: &Crop) -> Crop {
     let half = wide.size as f32 / 2.0;

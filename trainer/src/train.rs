@@ -386,10 +386,11 @@ impl Learner {
                 cfg,
                 store,
                 idx,
+                false,
                 None,
             )),
             Learner::Burn { net, device, .. } => {
-                predict_frames(&net.valid(), cfg, store, idx, device, None)
+                predict_frames(&net.valid(), cfg, store, idx, false, device, None)
             }
         }
     }
@@ -464,12 +465,14 @@ impl Learner {
     }
 }
 
-/// Predicted angles (degrees: pitch, yaw, roll) of frames `idx` without augmentation.
+/// Predicted angles (degrees: pitch, yaw, roll) of frames `idx` without augmentation, of the
+/// mirrored inputs where `mirror` is set (the angles as predicted, not mapped back).
 pub fn predict_frames(
     net: &HeadPoseNet,
     cfg: &HeadPoseNetConfig,
     store: &CropStore,
     idx: &[usize],
+    mirror: bool,
     device: &Device,
     progress: Option<&ProgressBar>,
 ) -> Result<Vec<[f64; 3]>> {
@@ -477,7 +480,7 @@ pub fn predict_frames(
     for chunk in idx.chunks(128) {
         let inputs: Vec<f32> = chunk
             .par_iter()
-            .flat_map_iter(|&i| store.input(i))
+            .flat_map_iter(|&i| store.input_view(i, mirror))
             .collect();
         let x = batch_tensor(inputs, chunk.len(), device);
         let y = net.forward(x).into_data();

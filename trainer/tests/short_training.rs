@@ -88,6 +88,25 @@ fn short_training_learns_and_resumes() {
         ours < 0.7 * base,
         "held-out MAE sum {ours:.2} does not beat the mean pose {base:.2}"
     );
+
+    // Mirror averaging: a left-right symmetric input has yaw and roll exactly 0, and the
+    // evaluation path averages the same way as `Trained::predict`.
+    let mut trained = trained;
+    trained.mirror_average = true;
+    let x = sub.input(0);
+    let m = headpose_train::preprocess::mirror_input(&x, 64);
+    let symmetric: Vec<f32> = x.iter().zip(&m).map(|(a, b)| 0.5 * (a + b)).collect();
+    let y = trained.predict(symmetric, 1).unwrap()[0];
+    assert_eq!((y[1], y[2]), (0.0, 0.0), "symmetric input predicted {y:?}");
+    let (mirrored, pred) = evaluate(&trained, &sub, false).unwrap();
+    assert!(mirrored.mirror_average);
+    let y = trained.predict(x, 1).unwrap()[0];
+    for k in 0..3 {
+        let want = y[k] as f64 * trained.config.angle_scale_deg;
+        assert!((pred[0][k] - want).abs() < 1e-3, "{:?} vs {y:?}", pred[0]);
+    }
+    let m = &mirrored.metrics;
+    assert!(m.pitch.mean + m.yaw.mean + m.roll.mean < 0.7 * base);
 }
 
 /// The fast CPU engine (the default on flex) and burn's autodiff take the same steps: on the

@@ -40,6 +40,10 @@ struct Args {
     /// Use at most N frames of each folder (evenly spaced).
     #[arg(long, value_name = "N")]
     max_frames: Option<usize>,
+    /// Average each prediction with the mirrored prediction of the mirrored crop (test-time
+    /// augmentation: twice the cost, not in the paper).
+    #[arg(long)]
+    mirror_average: bool,
     #[arg(long, value_enum, default_value_t = BackendKind::Flex)]
     backend: BackendKind,
     #[arg(long)]
@@ -47,7 +51,8 @@ struct Args {
 }
 
 fn run(a: Args) -> Result<()> {
-    let trained = load_trained(&a.model, a.backend)?;
+    let mut trained = load_trained(&a.model, a.backend)?;
+    trained.mirror_average = a.mirror_average;
     if !a.quiet {
         eprintln!("backend: {}", a.backend.describe(&trained.device));
     }

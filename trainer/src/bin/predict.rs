@@ -57,6 +57,10 @@ struct Args {
     /// or `burn` (burn's forward on --backend, the default on GPU backends).
     #[arg(long, value_enum)]
     engine: Option<Engine>,
+    /// Average the prediction with the mirrored prediction of the mirrored crop (test-time
+    /// augmentation: twice the cost, not in the paper).
+    #[arg(long)]
+    mirror_average: bool,
     /// Measure instead of predicting: fast engine vs burn on --backend, batch 1 (this thread),
     /// batch 64 (the rayon pool: set RAYON_NUM_THREADS) and end to end (crop + normalise +
     /// forward), medians of N repetitions. With --json one JSON object, else a table and
@@ -238,7 +242,8 @@ fn run(a: Args) -> Result<()> {
         bail!("give --model RUN and --depth FILE.png");
     };
     let engine = a.engine.unwrap_or(default_engine(a.backend));
-    let trained = load_trained_with(model, a.backend, engine)?;
+    let mut trained = load_trained_with(model, a.backend, engine)?;
+    trained.mirror_average = a.mirror_average;
     // A Biwi frame (frame_XXXXX_depth.bin): camera from the depth.cal beside it, ground truth
     // from its pose.txt / pose.bin, which also gives the head centre when none is passed.
     let is_bin = depth_path
@@ -298,6 +303,7 @@ fn run(a: Args) -> Result<()> {
                 "convention": Convention::PROJECT.describe(),
                 "center_mm": center.to_array(), "center_px": [uv.x, uv.y],
                 "overlay": overlay, "inference_ms": ms, "engine": engine.name(),
+                "mirror_average": trained.mirror_average,
                 "backend": a.backend.describe(&trained.device),
                 "truth": truth_euler.map(|t| serde_json::json!({
                     "pitch": t.pitch, "yaw": t.yaw, "roll": t.roll,
