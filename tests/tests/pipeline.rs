@@ -66,6 +66,24 @@ fn gen_train_eval_predict() {
     // Re-running the finished command resumes (nothing to do) instead of starting over.
     ok("train", &train_args);
 
+    // A warm restart: --init with --synthetic starts from the run's weights, so at a learning
+    // rate too small to move them the first epoch validates like the run's best.
+    let warm = tmp.path().join("warm");
+    let mut warm_args = vec!["--synthetic", "--data", s(&train_data), "--init", s(&run)];
+    warm_args.extend(["--out", s(&warm), "--epochs", "1", "--quiet"]);
+    warm_args.extend(["--lr-start=1e-7", "--lr-end=1e-7", "--no-augment"]);
+    ok("train", &warm_args);
+    let best = |dir: &Path| {
+        let log: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.join("log.json")).unwrap()).unwrap();
+        log["best_val_mae_mean_deg"].as_f64().unwrap()
+    };
+    let (cold, warmed) = (best(&run), best(&warm));
+    assert!(
+        (warmed - cold).abs() < 0.05 * cold,
+        "warm start {warmed} vs its init {cold}"
+    );
+
     let eval_out = tmp.path().join("eval");
     let table = ok(
         "eval",

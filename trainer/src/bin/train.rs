@@ -31,7 +31,10 @@ struct Args {
     /// A `gen --layout biwi` folder works too.
     #[arg(long, value_name = "DIR", env = "BIWI_ROOT")]
     biwi_root: Option<PathBuf>,
-    /// Fine-tune from this run (or .bpk beside its model.json) instead of pre-training here.
+    /// Start from this run's weights (its best.bpk, or a .bpk beside its model.json). With
+    /// --finetune: fine-tune it instead of pre-training here. With --synthetic alone: train it
+    /// further on --data with this command's schedule (a warm restart, e.g. a lower
+    /// --lr-start for more epochs of a finished run).
     #[arg(long, value_name = "RUN")]
     init: Option<PathBuf>,
     /// Epochs of fine-tuning.
@@ -208,7 +211,11 @@ fn run(a: Args) -> Result<()> {
         })
     };
     let Some(_biwi) = &a.finetune else {
-        let outcome = train(&cfg, &synthetic()?)?;
+        let opts = TrainOptions {
+            init: a.init.clone(),
+            ..synthetic()?
+        };
+        let outcome = train(&cfg, &opts)?;
         report(&outcome, &a.out);
         return Ok(());
     };
