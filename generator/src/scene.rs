@@ -163,8 +163,14 @@ pub struct SceneParams {
     pub accessories: f32,
     /// Share of accessory frames with glasses; the rest get a hand (2/3) or a phone (1/3).
     pub glasses_share: f32,
-    /// Full shoulder width, arms included.
+    /// Full shoulder width across the shoulder tips, arms included (bideltoid breadth: about
+    /// 400 mm for small women to 520 mm for large men, commonly quoted anthropometry).
     pub shoulder_width: Range,
+    /// How far each upper arm stands out beyond the shoulder tips 300 mm below them (mm): arms
+    /// hang from the shoulder joints and, with the hands in the lap or on a table, the elbows sit
+    /// out from the trunk, so a seated person widens downwards from the shoulders (the Biwi
+    /// fixtures: about 430 mm across just below the shoulder tips, 570 mm at the image bottom).
+    pub arm_spread: Range,
     /// Front-to-back depth of the chest.
     pub torso_depth: Range,
     /// From the apex of the shoulder line down to the bottom of the torso (leaves the image).
@@ -204,7 +210,8 @@ impl Default for SceneParams {
             hair: true,
             accessories: 0.0,
             glasses_share: 0.5,
-            shoulder_width: Range::new(340.0, 460.0),
+            shoulder_width: Range::new(400.0, 520.0),
+            arm_spread: Range::new(30.0, 120.0),
             torso_depth: Range::new(200.0, 260.0),
             torso_height: Range::new(430.0, 480.0),
             neck_radius: Range::new(50.0, 65.0),
@@ -226,6 +233,7 @@ impl Default for SceneParams {
 #[derive(Debug, Clone, Serialize)]
 pub struct BodyDrawn {
     pub shoulder_width_mm: f64,
+    pub arm_spread_mm: f64,
     pub torso_depth_mm: f64,
     pub torso_height_mm: f64,
     pub neck_radius_mm: f64,
@@ -422,6 +430,7 @@ pub fn bend_neck(drawn: &SceneDrawn, head_verts: &mut [Vec3]) {
 #[derive(Debug, Clone)]
 struct Kinematics {
     half_width: f32,
+    arm_spread: f32,
     depth: f32,
     height: f32,
     neck_r: f32,
@@ -455,6 +464,8 @@ impl Kinematics {
         let lean_yaw = p.torso_lean_deg.sample(&mut rng);
         let lean_pitch = p.torso_lean_deg.sample(&mut rng);
         let roll = p.torso_roll_deg.sample(&mut rng);
+        // Drawn last, so the draws before it are those of bodies without it.
+        let arm_spread = range_f32(&p.arm_spread, &mut rng).max(0.0);
         let e = pose.euler();
         let torso_euler = EulerDeg::new(
             pitch_f * e.pitch + lean_pitch,
@@ -475,6 +486,7 @@ impl Kinematics {
         let apex = base + r_torso.as_mat3() * Vec3::new(0.0, 0.0, back);
         Kinematics {
             half_width,
+            arm_spread,
             depth,
             height,
             neck_r,
@@ -513,6 +525,7 @@ impl Kinematics {
     fn drawn(&self, triangles: usize) -> BodyDrawn {
         BodyDrawn {
             shoulder_width_mm: 2.0 * self.half_width as f64,
+            arm_spread_mm: self.arm_spread as f64,
             torso_depth_mm: self.depth as f64,
             torso_height_mm: self.height as f64,
             neck_radius_mm: self.neck_r as f64,
@@ -562,10 +575,15 @@ fn build_body(k: &Kinematics, out: &mut SceneMesh) {
         let t = i as f32 / TORSO_DOME_RINGS as f32;
         ring(out, dome * t * t, t, t);
     }
+    // Below the shoulder tips the arms spread out: `arm_spread` mm a side 300 mm down, linear
+    // (the upper arms hang straight from the shoulder joints), eased in over the first 60 mm so
+    // the shoulders stay round.
     for i in 1..=TORSO_SIDE_RINGS {
         let t = i as f32 / TORSO_SIDE_RINGS as f32;
         let y = dome + (k.height - dome) * t;
-        ring(out, y, 1.0 - 0.04 * t, 1.0);
+        let below = y - dome;
+        let ease = smoothstep(0.0, 60.0, below);
+        ring(out, y, 1.0 + k.arm_spread * ease * below / (300.0 * a), 1.0);
     }
     let bottom = out.push(Vec3::new(0.0, k.height, 0.0));
     out.fan(apex, ring0, TORSO_AROUND, true, false, Material::Cloth);
@@ -1324,6 +1342,46 @@ mod tests {
             );
         }
         println!("chest behind the nose (mm): {dzs:?}");
+    }
+
+    #[test]
+    fn arms_widen_the_body_downwards() {
+        let h = head();
+        let p = pose(0.0, 0.0, 0.0, 1000.0);
+        let cam = posed(&p, &h.positions);
+        let nh = h.triangles.len() as u32;
+        // Body width (px) of a render row.
+        let width = |t: &RenderTarget, y: usize| {
+            let xs: Vec<usize> = (0..640)
+                .filter(|&x| t.tri[y * 640 + x] >= nh && t.tri[y * 640 + x] != NO_TRIANGLE)
+                .collect();
+            xs.last().map_or(0, |l| l - xs[0] + 1)
+        };
+        for (spread, grows) in [(0.0, false), (100.0, true)] {
+            let mut params = only(true, false);
+            params.arm_spread = Range::new(spread, spread);
+            params.torso_lean_deg = Range::new(0.0, 0.0);
+            params.torso_roll_deg = Range::new(0.0, 0.0);
+            let mut s = SceneMesh::default();
+            let d = build_scene(&params, &h.positions, &h.triangles, &p, 4, &mut s);
+            assert_eq!(d.body.as_ref().unwrap().arm_spread_mm, spread);
+            let t = render(&cam, &h.triangles, Some(&s));
+            // Rows well below the shoulder tips (about 220 mm below the eyes, row 367): each side
+            // moves out `spread / 300` mm a mm down, whatever the depth, so the width in px grows
+            // by `2 spread / 300` a row.
+            let (r0, r1) = (400, 479);
+            let (upper, lower) = (width(&t, r0), width(&t, r1));
+            let gain = lower as f64 - upper as f64;
+            let expected = 2.0 * spread / 300.0 * (r1 - r0) as f64;
+            if grows {
+                assert!(
+                    (gain - expected).abs() < 0.25 * expected,
+                    "{upper} -> {lower} px, expected +{expected}"
+                );
+            } else {
+                assert!(gain.abs() < 12.0, "{upper} -> {lower} px");
+            }
+        }
     }
 
     /// Pixels showing the face (head triangles in front of the ears, between hairline and mouth).
