@@ -847,8 +847,14 @@ fn cluster_shell<R: Rng>(
     }
     for (p, n, m, k) in &sums {
         let p = *p / *k;
-        let taper = 0.12 + 0.88 * smoothstep(0.0, 25.0, *m / *k);
-        let h = thick * taper * (1.0 + 0.3 * waves.at(p)) + ragged * rng.random_range(-1.0f32..1.0);
+        // Hair grows out of the scalp: the shell meets it at the hairline (taper 0 there, the
+        // ragged offset tapered too). A shell edge standing off the scalp left a slit along the
+        // hairline that rays grazing the head's outline passed through (the shell is one-sided,
+        // its inside culled), so the wall showed through: ~125 px of holes a frame in the clean
+        // render.
+        let taper = smoothstep(0.0, 25.0, *m / *k);
+        let h =
+            taper * (thick * (1.0 + 0.3 * waves.at(p)) + ragged * rng.random_range(-1.0f32..1.0));
         out.push(p + n.normalize_or_zero() * h.max(0.8));
     }
 }
