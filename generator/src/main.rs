@@ -121,6 +121,14 @@ struct SceneArgs {
     /// Head-centre distance range in mm.
     #[arg(long, default_value = "700..1300")]
     distance: Range,
+    /// Image column of the head centre in pixels, A..B (drawn uniformly). Default: anywhere the
+    /// 300 mm crop fits. E.g. --center-u 360..390 --center-v 185..200 frames the head as in
+    /// Biwi's recordings (more of the body in view).
+    #[arg(long, value_name = "A..B", allow_hyphen_values = true)]
+    center_u: Option<Range>,
+    /// Image row of the head centre in pixels, A..B (0 = top). Default: anywhere the crop fits.
+    #[arg(long, value_name = "A..B", allow_hyphen_values = true)]
+    center_v: Option<Range>,
     /// Draw back faces too (for meshes with inconsistent winding).
     #[arg(long)]
     two_sided: bool,
@@ -278,6 +286,15 @@ fn build_config(
         _ => layout.default_camera(),
     });
     let intrinsics = camera.intrinsics();
+    let placement = Placement {
+        distance_mm: scene.distance,
+        center_u_px: scene.center_u,
+        center_v_px: scene.center_v,
+        ..Placement::default()
+    };
+    placement
+        .validate(&intrinsics)
+        .map_err(anyhow::Error::msg)?;
     let mut identities = parse_identities(&scene.identities)?;
     let static_mesh = scene.meshes != "default" && !std::path::Path::new(&scene.meshes).is_dir();
     if static_mesh {
@@ -298,10 +315,7 @@ fn build_config(
             ..ExpressionSampling::default()
         },
         poses,
-        placement: Placement {
-            distance_mm: scene.distance,
-            ..Placement::default()
-        },
+        placement,
         sensor,
         exr,
         two_sided: scene.two_sided,

@@ -151,13 +151,23 @@ impl PoseDistribution {
     }
 }
 
-/// Where the head centre goes: a distance range, and anywhere in the image where the paper's
-/// crop window (R = 300 mm a side) fits.
+/// Where the head centre goes: a distance range, and by default anywhere in the image where the
+/// paper's crop window (R = 300 mm a side) fits. `center_u_px` / `center_v_px` (`gen --center-u`,
+/// `--center-v`) instead draw the centre's image column / row uniformly from a pixel range, e.g.
+/// to match a real recording's framing (Biwi's demo frames: u ~ 375, v ~ 191); the crop then
+/// need not fit in the image. Unset, they are left out of `config.json`, so datasets written
+/// before they existed resume unchanged.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Placement {
     pub distance_mm: Range,
     /// Side R (mm) of the paper's square crop, which must fit in the image around the centre.
     pub crop_mm: f64,
+    /// Image column (px) of the head centre, drawn uniformly; `None` = where the crop fits.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub center_u_px: Option<Range>,
+    /// Image row (px) of the head centre, drawn uniformly; `None` = where the crop fits.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub center_v_px: Option<Range>,
 }
 
 impl Default for Placement {
@@ -165,6 +175,8 @@ impl Default for Placement {
         Placement {
             distance_mm: Range::new(700.0, 1300.0),
             crop_mm: 300.0,
+            center_u_px: None,
+            center_v_px: None,
         }
     }
 }
@@ -173,7 +185,10 @@ impl Placement {
     pub fn sample<R: Rng>(&self, rng: &mut R, k: &Intrinsics) -> DVec3 {
         let z = self.distance_mm.sample(rng);
         let (hw, hh) = (k.fx * self.crop_mm / z / 2.0, k.fy * self.crop_mm / z / 2.0);
-        let mut span = |half: f64, size: u32, c: f64| {
+        let mut span = |fixed: Option<Range>, half: f64, size: u32, c: f64| {
+            if let Some(r) = fixed {
+                return r.sample(rng);
+            }
             let (lo, hi) = (half, size as f64 - 1.0 - half);
             if hi > lo {
                 rng.random_range(lo..=hi)
@@ -181,9 +196,29 @@ impl Placement {
                 c
             }
         };
-        let u = span(hw, k.width, k.cx);
-        let v = span(hh, k.height, k.cy);
+        let u = span(self.center_u_px, hw, k.width, k.cx);
+        let v = span(self.center_v_px, hh, k.height, k.cy);
         k.backproject(u, v, z)
+    }
+
+    /// Checks that the centre ranges lie inside the image of `k`.
+    pub fn validate(&self, k: &Intrinsics) -> Result<(), String> {
+        for (name, r, size) in [
+            ("--center-u", self.center_u_px, k.width),
+            ("--center-v", self.center_v_px, k.height),
+        ] {
+            if let Some(r) = r {
+                let last = size as f64 - 1.0;
+                if r.min < 0.0 || r.max > last {
+                    return Err(format!(
+                        "{name} {}..{} leaves the image: pixel positions must lie in 0..{last} \
+                         for this {}x{} camera",
+                        r.min, r.max, k.width, k.height
+                    ));
+                }
+            }
+        }
+        Ok(())
     }
 }
 
@@ -224,6 +259,35 @@ mod tests {
             prop_assert!(uv.x - half >= -1e-6 && uv.x + half <= 639.0 + 1e-6);
             prop_assert!(uv.y - half >= -1e-6 && uv.y + half <= 479.0 + 1e-6);
         }
+    }
+
+    #[test]
+    fn centre_ranges_place_the_head_and_leave_the_default_alone() {
+        let k = Intrinsics::KINECT_V1;
+        let p = Placement {
+            distance_mm: Range::new(900.0, 915.0),
+            center_u_px: Some(Range::new(360.0, 390.0)),
+            center_v_px: Some(Range::new(185.0, 200.0)),
+            ..Placement::default()
+        };
+        assert!(p.validate(&k).is_ok());
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        for _ in 0..500 {
+            let uv = k.project(p.sample(&mut rng, &k)).unwrap();
+            assert!((360.0 - 1e-6..=390.0 + 1e-6).contains(&uv.x), "u {}", uv.x);
+            assert!((185.0 - 1e-6..=200.0 + 1e-6).contains(&uv.y), "v {}", uv.y);
+        }
+        let bad = Placement {
+            center_v_px: Some(Range::new(400.0, 500.0)),
+            ..Placement::default()
+        };
+        let e = bad.validate(&k).unwrap_err();
+        assert!(e.contains("--center-v") && e.contains("0..479"), "{e}");
+        // Unset ranges are not written, so config.json of existing datasets stays the same.
+        let json = serde_json::to_string(&Placement::default()).unwrap();
+        assert!(!json.contains("center"), "{json}");
+        let back: Placement = serde_json::from_str(&json).unwrap();
+        assert_eq!(back, Placement::default());
     }
 
     #[test]
