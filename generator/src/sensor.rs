@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::mesh::Material;
 use crate::raster::{NO_TRIANGLE, RenderTarget, triangle_normal};
-use crate::sample::{Range, stage_seed};
+use crate::sample::{Range, mix, stage_seed};
 
 use headpose_core::kinect::{self, raw_shift as kinect_raw};
 
@@ -155,6 +155,11 @@ pub struct KinectV1 {
     /// Disparity noise (raw units, standard deviation) and its spatial correlation (px).
     pub noise_k: Range,
     pub noise_corr_px: Range,
+    /// Spatial correlation of the lateral jitter (px): the offsets are drawn on a grid of this
+    /// spacing and interpolated between its nodes, as neighbouring 9x9 correlation windows share
+    /// most of their pixels and so their lateral error; below 1, an independent offset per pixel.
+    #[serde(default = "default_jitter_corr")]
+    pub jitter_corr_px: Range,
     /// Correlation window (px, odd), the invalid share above which a window fails, and the
     /// spread of raw disparity (raw units) above which the far side of an edge fails.
     pub window_px: u32,
@@ -180,6 +185,13 @@ pub struct KinectV1 {
 /// The noise fit predates the jitter's change to edges only (stage 2): now 0.35 gives an
 /// equality rate of 0.62 and a patch RMS of 0.92 mm, 0.5 gives 0.60 and 1.06 mm (real 0.65 and
 /// 1.07), both within the report's tolerance, so it was left alone.
+fn default_jitter_corr() -> Range {
+    Range::new(JITTER_CORR_PX, JITTER_CORR_PX)
+}
+
+/// Default grid spacing of the lateral jitter (px), [`KinectV1::jitter_corr_px`].
+const JITTER_CORR_PX: f64 = 4.0;
+
 impl Default for KinectV1 {
     fn default() -> Self {
         let v = |x: f64| Range::new(x, x);
@@ -188,6 +200,7 @@ impl Default for KinectV1 {
             jitter_px: v(0.5),
             noise_k: v(0.35),
             noise_corr_px: v(1.5),
+            jitter_corr_px: v(JITTER_CORR_PX),
             window_px: 9,
             window_invalid_share: v(0.5),
             window_spread_k: v(16.0),
@@ -246,6 +259,8 @@ impl KinectV1 {
             dropout: self.blobs.draw(&mut rng),
             z_min_mm: self.z_min_mm.sample(&mut rng),
             wall_mm: self.wall_mm.sample(&mut rng),
+            // Drawn last, so the draws before it are what they were before it existed.
+            jitter_corr_px: self.jitter_corr_px.sample(&mut rng),
         }
     }
 }
@@ -265,6 +280,7 @@ pub struct KinectV1Drawn {
     pub dropout: [f64; 4],
     pub z_min_mm: f64,
     pub wall_mm: f64,
+    pub jitter_corr_px: f64,
 }
 
 /// Kinect v2 (time of flight) parameters, each a per-frame range like [`KinectV1`]'s. There is no
@@ -798,6 +814,7 @@ fn kinect_v1_in(
     v1_jitter(
         &r,
         d.jitter_px as f32,
+        d.jitter_corr_px as f32,
         kinect_raw(d.wall_mm) as f32,
         stage_seed(seed, 2),
         wk,
@@ -1107,8 +1124,15 @@ impl RowWork {
 /// the neighbour difference `s` into `s (1 + N(0, 0.7))`, which with the kinect.md defaults gave
 /// 2.4x the real share of neighbours 2 raw steps apart and 4x the share 3 apart (`gen stats`
 /// against the Biwi fixtures), and lowered the equality rate the noise level was fitted to.
+///
+/// For the same reason the offsets are spatially correlated (`corr` >= 1 px): drawn at the nodes
+/// of a grid of spacing `corr` (a hash of the seed and the node, so no stream to skip) and
+/// interpolated bilinearly, rescaled to standard deviation `js` at every position and cut at
+/// the i.i.d. draws' +-2 sqrt(3) sigma. Independent offsets per pixel made the silhouette ragged
+/// (perimeter 1.25x its smoothed length against the real 1.07) and left many 1-4 px holes where
+/// single pixels jumped across a step.
 #[inline(never)]
-fn v1_jitter(r: &Region, js: f32, wall_k: f32, seed: u64, wk: &mut V1Work) {
+fn v1_jitter(r: &Region, js: f32, corr: f32, wall_k: f32, seed: u64, wk: &mut V1Work) {
     let (w, h, n) = (r.w, r.h, r.len());
     let mut rng = FastRng::new(seed);
     sized(&mut wk.k, n);
@@ -1130,22 +1154,30 @@ fn v1_jitter(r: &Region, js: f32, wall_k: f32, seed: u64, wk: &mut V1Work) {
             k[part.clone()].fill(wall_k);
             taps_j[part].fill(WALL_TAP);
         }
-        rng.skip(2 * lo as u64);
-        // The draws, in stream order: x offset, then y offset, pixel by pixel.
-        for x in lo..hi {
-            j.gx[x] = rng.gauss_sum();
-            j.gy[x] = rng.gauss_sum();
+        if corr >= 1.0 {
+            j.correlated_row(y, lo, hi, js, corr, seed);
+        } else {
+            rng.skip(2 * lo as u64);
+            // The draws, in stream order: x offset, then y offset, pixel by pixel.
+            for x in lo..hi {
+                j.gx[x] = rng.gauss_sum();
+                j.gy[x] = rng.gauss_sum();
+            }
+            rng.skip(2 * (w - hi) as u64);
+            for x in lo..hi {
+                j.ox[x] = FastRng::gauss_of(j.gx[x]) * js;
+                j.oy[x] = FastRng::gauss_of(j.gy[x]) * js;
+            }
         }
-        rng.skip(2 * (w - hi) as u64);
         // Sample positions, clamped into the region, their cell and the nearest pixel
         // (vectorised).
         let yf = y as f32;
-        let (xf, gx, gy) = (&j.xf[..w], &j.gx[..w], &j.gy[..w]);
+        let (xf, ox, oy) = (&j.xf[..w], &j.ox[..w], &j.oy[..w]);
         let (fx0s, fy0s) = (&mut j.fx0[..w], &mut j.fy0[..w]);
         let (nxs, nys) = (&mut j.nx[..w], &mut j.ny[..w]);
         for x in lo..hi {
-            let sx = (xf[x] + FastRng::gauss_of(gx[x]) * js).max(0.0).min(wmax);
-            let sy = (yf + FastRng::gauss_of(gy[x]) * js).max(0.0).min(hmax);
+            let sx = (xf[x] + ox[x]).max(0.0).min(wmax);
+            let sy = (yf + oy[x]).max(0.0).min(hmax);
             fx0s[x] = trunc_small(sx);
             fy0s[x] = trunc_small(sy);
             nxs[x] = trunc_small(sx + 0.5);
@@ -1184,6 +1216,19 @@ struct JitterWork {
     xf: Vec<f32>,
     gx: Vec<u32>,
     gy: Vec<u32>,
+    /// Offsets (px) of the row's sample positions.
+    ox: Vec<f32>,
+    oy: Vec<f32>,
+    /// Correlated jitter: the grid node rows around the current row (x and y offsets of unit
+    /// variance per node column) and which node row `nodes0` holds.
+    nodes0: Vec<[f32; 2]>,
+    nodes1: Vec<[f32; 2]>,
+    node_row: Option<usize>,
+    /// The node rows blended at the current row, and per column `(node, weight, rescaling)` for
+    /// the spacing `node_corr`.
+    nodes_y: Vec<[f32; 2]>,
+    node_x: Vec<(u32, f32, f32)>,
+    node_corr: f32,
     fx0: Vec<i32>,
     fy0: Vec<i32>,
     nx: Vec<i32>,
@@ -1197,10 +1242,85 @@ impl JitterWork {
         for v in [&mut self.gx, &mut self.gy] {
             refill(v, w, 0);
         }
+        for v in [&mut self.ox, &mut self.oy] {
+            refill(v, w, 0.0);
+        }
+        self.node_row = None;
+        // The column table depends on the width: rebuilt on first use.
+        self.node_corr = 0.0;
         for v in [&mut self.fx0, &mut self.fy0, &mut self.nx, &mut self.ny] {
             refill(v, w, 0);
         }
     }
+}
+
+impl JitterWork {
+    /// Offsets of pixels `lo..hi` of row `y` from the node grid of spacing `corr` (see
+    /// [`v1_jitter`]). Bilinear weights are separable, and so is the rescaling to unit variance
+    /// (the weights' sum of squares is the x factor's times the y factor's): the node rows are
+    /// blended in y once per row, then each pixel blends two node columns.
+    fn correlated_row(&mut self, y: usize, lo: usize, hi: usize, js: f32, corr: f32, seed: u64) {
+        let w = self.xf.len();
+        let inv = 1.0 / corr;
+        let cols = ((w as f32 * inv) as usize) + 2;
+        if self.node_corr != corr {
+            // Per column: the node to its left, the blend weight, the x rescaling.
+            self.node_x.clear();
+            self.node_x.extend((0..w).map(|x| {
+                let tx = x as f32 * inv;
+                let ix = tx as usize;
+                let fx = tx - ix as f32;
+                let norm = 1.0 / ((1.0 - fx) * (1.0 - fx) + fx * fx).sqrt();
+                (ix as u32, fx, norm)
+            }));
+            self.node_corr = corr;
+            self.node_row = None;
+        }
+        let ty = y as f32 * inv;
+        let iy = ty as usize;
+        let fy = ty - iy as f32;
+        if self.node_row != Some(iy) {
+            let fill = |v: &mut Vec<[f32; 2]>, row: usize| {
+                v.clear();
+                v.extend((0..cols).map(|ix| {
+                    let node = mix(seed ^ ((row as u64) << 32 | ix as u64));
+                    [node_gauss(node), node_gauss(mix(node))]
+                }));
+            };
+            if self.node_row == Some(iy.wrapping_sub(1)) {
+                std::mem::swap(&mut self.nodes0, &mut self.nodes1);
+            } else {
+                fill(&mut self.nodes0, iy);
+            }
+            fill(&mut self.nodes1, iy + 1);
+            self.node_row = Some(iy);
+        }
+        let ynorm = js / ((1.0 - fy) * (1.0 - fy) + fy * fy).sqrt();
+        self.nodes_y.clear();
+        self.nodes_y
+            .extend(self.nodes0.iter().zip(&self.nodes1).map(|(a, b)| {
+                [
+                    ((1.0 - fy) * a[0] + fy * b[0]) * ynorm,
+                    ((1.0 - fy) * a[1] + fy * b[1]) * ynorm,
+                ]
+            }));
+        let cut = 3.464 * js;
+        let ny = &self.nodes_y;
+        for x in lo..hi {
+            let (ix, fx, norm) = self.node_x[x];
+            let (a, b) = (ny[ix as usize], ny[ix as usize + 1]);
+            self.ox[x] = (((1.0 - fx) * a[0] + fx * b[0]) * norm).max(-cut).min(cut);
+            self.oy[x] = (((1.0 - fx) * a[1] + fx * b[1]) * norm).max(-cut).min(cut);
+        }
+    }
+}
+
+/// A unit-variance Gaussian (Irwin-Hall of four 16-bit uniforms, as [`FastRng::gauss`]) from a
+/// 64-bit hash.
+#[inline]
+fn node_gauss(h: u64) -> f32 {
+    let s = (h & 0xffff) + ((h >> 16) & 0xffff) + ((h >> 32) & 0xffff) + (h >> 48);
+    FastRng::gauss_of(s as u32)
 }
 
 /// The pixels `lo..hi` of row `y` whose jitter taps can reach a pixel that is not lit wall:
@@ -1805,6 +1925,43 @@ fn correlated_noise(r: &Region, sigma: f32, seed: u64) -> Vec<f32> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn correlated_jitter_has_the_set_spread_and_is_smooth() {
+        let (w, h, js) = (240usize, 160usize, 0.5f32);
+        let field = |seed: u64| {
+            let mut j = JitterWork::default();
+            j.resize(w);
+            let mut out = Vec::new();
+            for y in 0..h {
+                j.correlated_row(y, 0, w, js, 4.0, seed);
+                out.extend(j.ox[..w].iter().zip(&j.oy[..w]).map(|(&a, &b)| (a, b)));
+            }
+            out
+        };
+        let f = field(11);
+        assert_eq!(f, field(11), "a pure function of the seed");
+        assert_ne!(f, field(12));
+        let n = f.len() as f32;
+        let var = |i: usize| f.iter().map(|p| [p.0, p.1][i].powi(2)).sum::<f32>() / n;
+        for i in 0..2 {
+            let sd = var(i).sqrt();
+            assert!((sd - js).abs() < 0.06, "sd {sd}");
+        }
+        assert!(
+            f.iter()
+                .all(|p| p.0.abs() <= 3.464 * js && p.1.abs() <= 3.464 * js)
+        );
+        // Neighbours share most of their offset (i.i.d. offsets would give about 0).
+        let mut c = 0.0;
+        for y in 0..h {
+            for x in 0..w - 1 {
+                c += f[y * w + x].0 * f[y * w + x + 1].0;
+            }
+        }
+        let corr = c / ((h * (w - 1)) as f32 * var(0));
+        assert!(corr > 0.8, "neighbour correlation {corr}");
+    }
 
     #[test]
     fn trunc_small_is_the_saturating_cast() {
