@@ -130,10 +130,10 @@ impl Default for HairStyles {
     fn default() -> Self {
         HairStyles {
             none: 0.15,
-            short: 0.35,
-            volume: 0.15,
-            long: 0.25,
-            bun: 0.10,
+            short: 0.45,
+            volume: 0.08,
+            long: 0.20,
+            bun: 0.12,
         }
     }
 }
@@ -224,7 +224,7 @@ impl Default for SceneParams {
             torso_lean_deg: Range::new(-8.0, 8.0),
             torso_roll_deg: Range::new(-4.0, 4.0),
             hair_styles: HairStyles::default(),
-            hair_ragged: Range::new(1.0, 3.5),
+            hair_ragged: Range::new(0.5, 1.5),
         }
     }
 }
@@ -701,7 +701,7 @@ fn build_hair<R: Rng>(
     let (thick, line) = match style {
         HairStyle::None => return (0.0, 0.0),
         HairStyle::Short => (
-            rng.random_range(5.0..14.0),
+            rng.random_range(3.0..8.0),
             Hairline {
                 fore: -64.0 + recede,
                 ear: -22.0,
@@ -709,7 +709,7 @@ fn build_hair<R: Rng>(
             },
         ),
         HairStyle::Volume => (
-            rng.random_range(20.0..38.0),
+            rng.random_range(12.0..22.0),
             Hairline {
                 fore: -62.0 + recede,
                 ear: -14.0,
@@ -717,7 +717,7 @@ fn build_hair<R: Rng>(
             },
         ),
         HairStyle::Long => (
-            rng.random_range(8.0..20.0),
+            rng.random_range(4.0..10.0),
             Hairline {
                 fore: -60.0 + recede,
                 ear: 4.0,
@@ -725,7 +725,7 @@ fn build_hair<R: Rng>(
             },
         ),
         HairStyle::Bun => (
-            rng.random_range(5.0..10.0),
+            rng.random_range(3.0..7.0),
             Hairline {
                 fore: -62.0 + recede,
                 ear: -22.0,
@@ -872,7 +872,7 @@ fn hair_sheet<R: Rng>(
     rng: &mut R,
     out: &mut SceneMesh,
 ) {
-    let theta_max = 95f32.to_radians();
+    let theta_max = 80f32.to_radians();
     let zc = axis.z;
     let y0 = 30.0f32;
     // Head radius about the vertical axis through (0, zc), per angle bin, around y0.
@@ -903,7 +903,7 @@ fn hair_sheet<R: Rng>(
             let y = y0 + length * t;
             for (j, &rj) in smooth.iter().enumerate() {
                 let th = -theta_max + 2.0 * theta_max * j as f32 / (SHEET_AROUND - 1) as f32;
-                let outer = rj + thick * 0.8 + 8.0 * t + ragged * rng.random_range(-1.0f32..1.0);
+                let outer = rj + thick * 0.6 + 4.0 * t + ragged * rng.random_range(-1.0f32..1.0);
                 let rr = if pass == 0 { outer } else { outer - sheet };
                 out.push(Vec3::new(rr * th.sin(), y, zc + rr * th.cos()));
             }
