@@ -1,19 +1,14 @@
 //! `gen --look biwi|scene` and `gen --sensor kinect-v2` end to end: what the frames hold, what
 //! config.json and the labels record, and the errors for bad values.
 
+mod common;
+use common::config;
 use std::path::Path;
-use std::process::Command;
 
 use headpose_core::DepthImage;
 
 fn gen_run(dir: &Path, args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_gen"))
-        .args(["--count", "3", "--quiet", "--threads", "1", "--no-hair"])
-        .arg("--out")
-        .arg(dir)
-        .args(args)
-        .output()
-        .expect("gen runs")
+    common::gen_run(3, dir, args)
 }
 
 fn frames(dir: &Path) -> Vec<(serde_json::Value, DepthImage)> {
@@ -26,10 +21,6 @@ fn frames(dir: &Path) -> Vec<(serde_json::Value, DepthImage)> {
             (v, img)
         })
         .collect()
-}
-
-fn config(dir: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(dir.join("config.json")).unwrap()).unwrap()
 }
 
 #[test]

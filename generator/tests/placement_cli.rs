@@ -1,21 +1,12 @@
 //! `gen --center-u / --center-v` end to end: the head centres land in the ranges, config.json
 //! records them (and leaves them out when unset), and bad ranges are clear errors.
 
+mod common;
+use common::config;
 use std::path::Path;
-use std::process::Command;
 
 fn gen_run(dir: &Path, args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_gen"))
-        .args(["--count", "6", "--quiet", "--threads", "1", "--no-hair"])
-        .arg("--out")
-        .arg(dir)
-        .args(args)
-        .output()
-        .expect("gen runs")
-}
-
-fn config(dir: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(dir.join("config.json")).unwrap()).unwrap()
+    common::gen_run(6, dir, args)
 }
 
 #[test]
