@@ -38,7 +38,7 @@ enum Command {
     /// Measure generator throughput (frames/s) by stage, threads, triangles and resolution.
     Bench(Box<BenchArgs>),
     /// Realism report: kinect.md Part 3 statistics of real (Biwi) and synthetic frames side by
-    /// side, with ratios and verdicts; writes realism.json and a montage with --out.
+    /// side, with ratios and verdicts; writes realism.json, realism.md and a montage with --out.
     Stats(StatsArgs),
     /// Write a false-colour montage PNG of the first frames of a dataset (holes in magenta).
     Preview(PreviewArgs),
@@ -53,7 +53,7 @@ struct StatsArgs {
     /// Synthetic frames: a gen dataset folder.
     #[arg(long)]
     synthetic: PathBuf,
-    /// Folder for realism.json and montage.png.
+    /// Folder for realism.json, realism.md (the table in Markdown) and montage.png.
     #[arg(long)]
     out: Option<PathBuf>,
     /// At most this many frames of each side.
@@ -222,7 +222,10 @@ fn run() -> Result<()> {
                 headgen::report::realism_report(&s.real, &s.synthetic, s.out.as_deref(), s.limit)?;
             println!("{}", report.to_table());
             if let Some(out) = &s.out {
-                println!("wrote {0}/realism.json and {0}/montage.png", out.display());
+                println!(
+                    "wrote {0}/realism.json, {0}/realism.md and {0}/montage.png",
+                    out.display()
+                );
             }
             Ok(())
         }

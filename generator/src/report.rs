@@ -53,7 +53,8 @@ pub fn stats_of(frames: &[(FrameLabel, DepthImage)]) -> Vec<FrameStats> {
         .collect()
 }
 
-/// Compare real and synthetic frames; write `realism.json` and `montage.png` into `out`.
+/// Compare real and synthetic frames; write `realism.json`, `realism.md` (the table in Markdown)
+/// and `montage.png` into `out`.
 pub fn realism_report(
     real_dir: &Path,
     synth_dir: &Path,
@@ -75,6 +76,9 @@ pub fn realism_report(
         let json = serde_json::to_string_pretty(&report)?;
         let path = out.join("realism.json");
         std::fs::write(&path, json).with_context(|| format!("writing {}", path.display()))?;
+        let path = out.join("realism.md");
+        std::fs::write(&path, report.to_markdown())
+            .with_context(|| format!("writing {}", path.display()))?;
         let matches = match_poses(
             &real.iter().map(|(l, _)| l.pose()).collect::<Vec<_>>(),
             &synth.iter().map(|(l, _)| l.pose()).collect::<Vec<_>>(),

@@ -343,8 +343,9 @@ pub fn build_scene(
 ) -> SceneDrawn {
     out.clear();
     let axis = neck_axis(head_verts);
-    let kin = Kinematics::draw(params, axis, pose, stage_seed(seed, 0xB0D1));
+    let mut kin = Kinematics::draw(params, axis, pose, stage_seed(seed, 0xB0D1));
     let bend = kin.bend(pose, head_verts);
+    kin.cover_stub(pose, &bend, head_verts);
     let r = pose.rotation.as_mat3();
     let c = pose.center.as_vec3();
     let mut drawn = SceneDrawn {
@@ -522,6 +523,42 @@ impl Kinematics {
         }
     }
 
+    /// Move the torso forward (along its own z) until the open lower rim of the head mesh's neck
+    /// stub, bent with the neck, lies inside the chest (the stub then enters the torso without a
+    /// step). The ICT stub flares into the top of the
+    /// shoulders, wider and further forward than the neck tube the chest is placed from; with
+    /// the chin up it came out in front of the chest, a bib whose lower edge stood 30-70 mm
+    /// proud of the torso (a step no real neck has, and a line of holes in the sensed frame).
+    fn cover_stub(&mut self, pose: &HeadPose, bend: &NeckBend, head: &[Vec3]) {
+        const MARGIN_MM: f32 = 4.0;
+        const RIM_MM: f32 = 15.0;
+        let (r, c) = (pose.rotation.as_mat3(), pose.center.as_vec3());
+        let rt_inv = self.r_torso.as_mat3().transpose();
+        // The stub's open lower rim: where the stub meets the torso, a step if it is outside.
+        let bottom = head.iter().fold(f32::MIN, |m, p| m.max(p.y));
+        let rim_y = (bottom - RIM_MM).max(self.pivot_head.y + self.neck_vec.y);
+        let (a, b_front) = (self.half_width, CHEST_FRONT * self.depth);
+        let mut excess = 0f32;
+        for &p in head.iter().filter(|p| p.y > rim_y) {
+            let q = rt_inv * (r * bend.apply(p) + c - self.apex);
+            if q.y <= 0.0 || q.y >= self.height || q.x.abs() >= 0.9 * a {
+                continue;
+            }
+            // The chest's front at this height and x: the dome's front scale (`build_body`),
+            // then the superellipse of the cross-section.
+            let t = (q.y / TORSO_DOME).min(1.0).sqrt();
+            let (ax, bz) = (a * t, b_front * chest_front_scale(t));
+            if q.x.abs() >= ax {
+                continue;
+            }
+            let front = -bz * (1.0 - (q.x.abs() / ax).powf(TORSO_N)).powf(1.0 / TORSO_N);
+            excess = excess.max(front + MARGIN_MM - q.z);
+        }
+        if excess > 0.0 {
+            self.apex -= self.r_torso.as_mat3() * Vec3::new(0.0, 0.0, excess);
+        }
+    }
+
     fn drawn(&self, triangles: usize) -> BodyDrawn {
         BodyDrawn {
             shoulder_width_mm: 2.0 * self.half_width as f64,
@@ -544,6 +581,19 @@ fn superellipse(phi: f32, n: f32) -> (f32, f32) {
     (c.signum() * c.abs().powf(e), s.signum() * s.abs().powf(e))
 }
 
+/// Shoulder tips this far below the apex (a paraboloid cap).
+const TORSO_DOME: f32 = 62.0;
+/// Superellipse exponent of the torso's cross-section.
+const TORSO_N: f32 = 2.6;
+
+/// Front-to-back scale of the chest's front at `t` of the dome (0 at the apex, 1 at the shoulder
+/// tips). The shoulders slope as a paraboloid from the apex, but the chest's front rises
+/// steeply to the base of the neck (the clavicles and the sternal notch): with the front
+/// receding to the apex as well, the neck stood in front of a chest 50-70 mm behind it.
+fn chest_front_scale(t: f32) -> f32 {
+    t.powf(0.3)
+}
+
 const TORSO_AROUND: usize = 40;
 /// Share of the torso depth in front of its axis.
 const CHEST_FRONT: f32 = 0.55;
@@ -558,22 +608,22 @@ fn build_body(k: &Kinematics, out: &mut SceneMesh) {
     let a = k.half_width;
     let b_front = CHEST_FRONT * k.depth;
     let b_back = (1.0 - CHEST_FRONT) * k.depth;
-    let dome = 62.0f32; // shoulder tips this far below the apex (a paraboloid cap)
+    let dome = TORSO_DOME;
     let apex = out.push(Vec3::ZERO);
     let ring0 = out.positions.len() as u32;
     let mut rings = 0;
-    let mut ring = |out: &mut SceneMesh, y: f32, sa: f32, sb: f32| {
+    let mut ring = |out: &mut SceneMesh, y: f32, sa: f32, sf: f32, sb: f32| {
         for j in 0..TORSO_AROUND {
             let phi = std::f32::consts::TAU * j as f32 / TORSO_AROUND as f32;
-            let (cx, sz) = superellipse(phi, 2.6);
-            let bz = if sz < 0.0 { b_front } else { b_back };
-            out.push(Vec3::new(a * sa * cx, y, bz * sb * sz));
+            let (cx, sz) = superellipse(phi, TORSO_N);
+            let bz = if sz < 0.0 { b_front * sf } else { b_back * sb };
+            out.push(Vec3::new(a * sa * cx, y, bz * sz));
         }
         rings += 1;
     };
     for i in 1..=TORSO_DOME_RINGS {
         let t = i as f32 / TORSO_DOME_RINGS as f32;
-        ring(out, dome * t * t, t, t);
+        ring(out, dome * t * t, t, chest_front_scale(t), t);
     }
     // Below the shoulder tips the arms spread out: `arm_spread` mm a side 300 mm down, linear
     // (the upper arms hang straight from the shoulder joints), eased in over the first 60 mm so
@@ -583,7 +633,13 @@ fn build_body(k: &Kinematics, out: &mut SceneMesh) {
         let y = dome + (k.height - dome) * t;
         let below = y - dome;
         let ease = smoothstep(0.0, 60.0, below);
-        ring(out, y, 1.0 + k.arm_spread * ease * below / (300.0 * a), 1.0);
+        ring(
+            out,
+            y,
+            1.0 + k.arm_spread * ease * below / (300.0 * a),
+            1.0,
+            1.0,
+        );
     }
     let bottom = out.push(Vec3::new(0.0, k.height, 0.0));
     out.fan(apex, ring0, TORSO_AROUND, true, false, Material::Cloth);
@@ -1437,6 +1493,75 @@ mod tests {
             let hair = d.hair.as_ref().map(|h| (h.style, h.triangles));
             println!("ict: {} scene triangles, hair {hair:?}", d.triangles);
             assert!(d.triangles < 12_000);
+        }
+    }
+
+    /// Where the head mesh's neck stub (bent with the neck) meets the body below it in the
+    /// image, the depth is continuous: the stub's rim lies inside the chest. Returns the stub
+    /// pixels with body pixels under them, and those of them with the body more than 30 mm
+    /// behind.
+    fn stub_steps(h: &crate::mesh::Mesh) -> (usize, usize) {
+        let (mut edges, mut steps) = (0, 0);
+        let nh = h.triangles.len();
+        for pitch in [-40.0, -20.0, 0.0, 20.0] {
+            for yaw in [0.0, 30.0] {
+                let p = pose(pitch, yaw, 0.0, 1000.0);
+                for seed in 0..3u64 {
+                    let mut s = SceneMesh::default();
+                    let d = build_scene(
+                        &only(true, false),
+                        &h.positions,
+                        &h.triangles,
+                        &p,
+                        seed,
+                        &mut s,
+                    );
+                    let mut bent = h.positions.clone();
+                    bend_neck(&d, &mut bent);
+                    let t = render(&posed(&p, &bent), &h.triangles, Some(&s));
+                    for y in 0..479 {
+                        for x in 0..640 {
+                            let (i, j) = (y * 640 + x, (y + 1) * 640 + x);
+                            let (a, b) = (t.tri[i], t.tri[j]);
+                            if a == NO_TRIANGLE
+                                || (a as usize) >= nh
+                                || b == NO_TRIANGLE
+                                || (b as usize) < nh
+                            {
+                                continue;
+                            }
+                            // The stub only: well below the chin (head frame, before the bend).
+                            if centroid(&h.positions, &h.triangles[a as usize]).y < 150.0 {
+                                continue;
+                            }
+                            edges += 1;
+                            if t.depth_at(j) - t.depth_at(i) > 30.0 {
+                                steps += 1;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        (edges, steps)
+    }
+
+    #[test]
+    fn neck_stub_enters_the_chest_without_a_step() {
+        let dir = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("../../shared/meshes/ict-facekit");
+        let mut heads = vec![("default", head())];
+        match crate::ict::IctModel::load(&dir) {
+            Ok(m) => heads.push(("ict", m.neutral)),
+            Err(_) => eprintln!("ICT part skipped: no ICT FaceKit at {}", dir.display()),
+        }
+        for (name, h) in &heads {
+            let (edges, steps) = stub_steps(h);
+            println!("{name}: {steps} of {edges} stub-over-body pixels step back > 30 mm");
+            assert!(
+                steps as f64 <= 0.02 * edges as f64 + 2.0,
+                "{name}: {steps} of {edges} stub-over-body pixels step back > 30 mm"
+            );
         }
     }
 

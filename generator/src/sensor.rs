@@ -692,7 +692,6 @@ struct V1Work {
     col_span: Vec<f32>,
     edge_row: Vec<bool>,
     edges: Vec<u32>,
-    invalid_row: Vec<f32>,
     dropped: Vec<bool>,
     seeds: Vec<usize>,
     stack: Vec<usize>,
@@ -1366,41 +1365,27 @@ fn v1_noise(r: &Region, d: &KinectV1Drawn, seed: u64, wk: &mut V1Work) {
 /// count (neighbours more than `STEP_K` raw units apart, not steep but continuous surfaces such
 /// as the side of a nose), and only far pixels to the left of a near edge, where the projector
 /// shadow already starts: Biwi's right-hand edges of near surfaces are direct steps with no gap
-/// (kinect.md Part 4), so the block matcher keeps the near value there.
+/// (kinect.md Part 4), so the block matcher keeps the near value there. Only steps across a row
+/// count (the far neighbour on the left): the matcher searches along rows, so a window over a
+/// step between rows (a chin over the neck, a neck over the chest) still finds its shift, and the
+/// Biwi fixtures have no holes along such edges. Counting the pixels above and below as well cut
+/// a band of holes `win / 2` rows high under every near surface's lower edge.
 #[inline(never)]
 fn v1_windows(r: &Region, d: &KinectV1Drawn, win: usize, wk: &mut V1Work) {
     let (w, h, n) = (r.w, r.h, r.len());
     let half = win / 2;
     let k = &wk.k[..n];
-    // The near side of a step: a valid pixel with a neighbour farther by more than `STEP_K`
-    // (an invalid neighbour is -inf, never farther; subtraction is monotonic, so the farthest
-    // neighbour decides). Steps are few (silhouettes and occlusions): listed, not imaged.
-    refill(&mut wk.invalid_row, w, INVALID);
+    // The near side of a step: a valid pixel whose left neighbour is farther by more than
+    // `STEP_K` (an invalid neighbour is -inf, never farther). Steps are few (silhouettes and
+    // occlusions): listed, not imaged.
     sized(&mut wk.edge_row, w);
     wk.edges.clear();
     for y in 0..h {
         let row = &k[y * w..(y + 1) * w];
-        let up = if y > 0 {
-            &k[(y - 1) * w..y * w]
-        } else {
-            &wk.invalid_row[..]
-        };
-        let down = if y + 1 < h {
-            &k[(y + 1) * w..(y + 2) * w]
-        } else {
-            &wk.invalid_row[..]
-        };
         let ne = &mut wk.edge_row[..w];
-        let edge = |kv: f32, far: f32| kv != INVALID && far - kv > STEP_K;
-        if w == 1 {
-            ne[0] = edge(row[0], max_k(up[0], down[0]));
-        } else {
-            ne[0] = edge(row[0], max_k(max_k(row[1], up[0]), down[0]));
-            ne[w - 1] = edge(row[w - 1], max_k(max_k(row[w - 2], up[w - 1]), down[w - 1]));
-            for x in 1..w - 1 {
-                let far = max_k(max_k(row[x - 1], row[x + 1]), max_k(up[x], down[x]));
-                ne[x] = edge(row[x], far);
-            }
+        ne[0] = false;
+        for x in 1..w {
+            ne[x] = row[x] != INVALID && row[x - 1] - row[x] > STEP_K;
         }
         for (x, &e) in ne.iter().enumerate() {
             if e {
@@ -1493,11 +1478,19 @@ fn v1_grazing(r: &Region, seed: u64, wk: &mut V1Work) {
             }
         }
     }
+    // Dilated over the grazing surface only (neighbours within `STEP_K` of the seed): the lost
+    // blob is part of that surface. Dilating across a silhouette also dropped the first pixels
+    // of the surface behind it, which left gaps right of near steps (the right-hand limbs of
+    // heads over the shoulders), where Biwi has direct steps.
+    let k = &wk.k;
     for &li in &wk.seeds {
-        let (x, y) = (li % w, li / w);
+        let (x, y, ks) = (li % w, li / w, k[li]);
         for yy in y.saturating_sub(1)..=(y + 1).min(h - 1) {
             for xx in x.saturating_sub(1)..=(x + 1).min(w - 1) {
-                wk.dropped[yy * w + xx] = true;
+                let lj = yy * w + xx;
+                if (k[lj] - ks).abs() <= STEP_K {
+                    wk.dropped[lj] = true;
+                }
             }
         }
     }

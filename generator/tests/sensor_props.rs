@@ -198,6 +198,28 @@ proptest! {
         prop_assert_eq!(right, 0, "eroded: no gap right of the near surface");
     }
 
+    /// Steps between rows (the near rectangle's top and bottom edges) leave no holes with edge
+    /// erosion on: the matcher searches along rows, and Biwi's chins over necks are direct steps.
+    /// The same scene's left edge still loses its shadow and more (the test above).
+    #[test]
+    fn kinect_v1_steps_between_rows_leave_no_holes(
+        zn in 600.0f32..1400.0,
+        dz in 150.0f32..2000.0,
+        seed in any::<u64>(),
+    ) {
+        let k = half_camera();
+        let img = step_scene(zn, zn + dz).sense(&k, &Sensor::KinectV1(Box::new(v1_exact(true))), seed);
+        let (l, _, r, _) = edges(&img, zn);
+        let row = |y_mm: f32| (k.cy + k.fy * y_mm as f64 / zn as f64).round() as u32;
+        let (top, bottom) = (row(-100.0), row(100.0));
+        // Columns well inside the rectangle, rows from 8 above its top edge to 8 below its bottom.
+        for x in (l + 6..r.saturating_sub(6)).step_by(7) {
+            for y in top - 8..=bottom + 8 {
+                prop_assert!(img.get(x, y) > 0, "hole at ({x}, {y}), edges at rows {top} and {bottom}");
+            }
+        }
+    }
+
     /// Kinect v2 has no projector shadow: with flying-pixel filtering off, both sides of a near
     /// surface are direct (possibly mixed) steps, and the mixed ("flying") depths sit only at the
     /// edge, between the two surfaces.

@@ -210,6 +210,72 @@ impl Report {
     }
 }
 
+impl Report {
+    /// The same comparison as a Markdown table (the README's realism table), numbers with
+    /// thousands separators: written as `realism.md` beside `realism.json`.
+    pub fn to_markdown(&self) -> String {
+        let mut out = String::from(
+            "| statistic | real mean | real range | synthetic | ratio | verdict |\n\
+             |---|---:|---:|---:|---:|---|\n",
+        );
+        for r in &self.rows {
+            let opt = |v: Option<f64>| v.map_or("–".to_string(), md_num);
+            let range = match (r.real.min, r.real.max) {
+                (Some(lo), Some(hi)) => format!("[{}, {}]", md_num(lo), md_num(hi)),
+                _ => "–".to_string(),
+            };
+            let verdict = if r.context {
+                format!("{} (context)", r.verdict.as_str())
+            } else {
+                r.verdict.as_str().to_string()
+            };
+            out += &format!(
+                "| {} | {} | {} | {} | {} | {} |\n",
+                r.name,
+                opt(r.real.mean),
+                range,
+                opt(r.synthetic.mean),
+                r.ratio.map_or("–".into(), |x| format!("{x:.2}")),
+                verdict
+            );
+        }
+        out += &format!(
+            "\n{} ok, {} off, {} without data ({} real, {} synthetic frames; context rows not \
+             counted)\n",
+            self.ok, self.off, self.no_data, self.real_frames, self.synthetic_frames
+        );
+        out
+    }
+}
+
+/// A number for the Markdown table: about four significant digits, thousands separated.
+fn md_num(v: f64) -> String {
+    let a = v.abs();
+    if v == 0.0 {
+        "0".into()
+    } else if a >= 1000.0 {
+        let digits = format!("{:.0}", a);
+        let mut grouped = String::new();
+        for (i, c) in digits.chars().enumerate() {
+            if i > 0 && (digits.len() - i) % 3 == 0 {
+                grouped.push(',');
+            }
+            grouped.push(c);
+        }
+        if v < 0.0 {
+            format!("-{grouped}")
+        } else {
+            grouped
+        }
+    } else if a >= 10.0 {
+        format!("{v:.1}")
+    } else if a >= 0.01 {
+        format!("{v:.3}")
+    } else {
+        format!("{v:.2e}")
+    }
+}
+
 /// For each real pose, the index of the synthetic pose closest to it (for montages and for
 /// comparing at matched pose and distance), `None` if `synthetic` is empty. The cost is the
 /// rotation angle between them (degrees) plus the distance between the head centres in cm
@@ -317,6 +383,55 @@ mod tests {
         ];
         assert_eq!(match_poses(&real, &synth), vec![Some(3), Some(0)]);
         assert_eq!(match_poses(&real, &[]), vec![None, None]);
+    }
+
+    #[test]
+    fn markdown_numbers_group_thousands() {
+        assert_eq!(md_num(72467.0), "72,467");
+        assert_eq!(md_num(-1234567.4), "-1,234,567");
+        assert_eq!(md_num(999.94), "999.9");
+        assert_eq!(md_num(65.333), "65.3");
+        assert_eq!(md_num(2.6667), "2.667");
+        assert_eq!(md_num(0.0235), "0.024");
+        assert_eq!(md_num(0.00349), "3.49e-3");
+        assert_eq!(md_num(0.0), "0");
+    }
+
+    #[test]
+    fn markdown_table_has_a_row_per_statistic() {
+        let named = |name: &str, mut st: StatSummary| {
+            st.name = name.into();
+            st
+        };
+        let real = Summary {
+            frames: 3,
+            stats: vec![
+                named("valid_pixels", s(72467.0, 72129.0, 72690.0)),
+                named("hole_pixels", s(510.0, 383.0, 577.0)),
+            ],
+        };
+        let synth = Summary {
+            frames: 30,
+            stats: vec![
+                named("valid_pixels", s(63172.0, 54765.0, 70532.0)),
+                named("hole_pixels", s(1360.8, 900.0, 2000.0)),
+            ],
+        };
+        let md = Report::from_summaries(&real, &synth).to_markdown();
+        let lines: Vec<&str> = md.lines().collect();
+        assert_eq!(
+            lines[0],
+            "| statistic | real mean | real range | synthetic | ratio | verdict |"
+        );
+        assert_eq!(
+            lines[2],
+            "| valid_pixels | 72,467 | [72,129, 72,690] | 63,172 | 0.87 | ok |"
+        );
+        assert_eq!(
+            lines[3],
+            "| hole_pixels | 510.0 | [383.0, 577.0] | 1,361 | 2.67 | off |"
+        );
+        assert!(lines[5].starts_with("1 ok, 1 off, 0 without data (3 real, 30 synthetic"));
     }
 
     #[test]

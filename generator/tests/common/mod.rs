@@ -1,5 +1,8 @@
 //! Helpers shared by the `gen` end-to-end tests of this package.
 
+// Each test crate compiles its own copy and uses a subset.
+#![allow(dead_code)]
+
 use std::path::Path;
 use std::process::{Command, Output};
 
