@@ -1242,7 +1242,6 @@ mod tests {
     use crate::raster::{Culling, NO_TRIANGLE, RenderTarget, rasterize, triangle_normal};
     use glam::DVec3;
     use headpose_core::Intrinsics;
-    use std::time::Instant;
 
     fn head() -> crate::mesh::Mesh {
         default_head::build(0)
@@ -1292,6 +1291,20 @@ mod tests {
         let mut out = Vec::new();
         crate::frame::pose_vertices(p, verts, &mut out);
         out
+    }
+
+    /// The scene of `h` at `p` and the head's vertices bent with its neck (head frame).
+    fn bent_scene(
+        params: &SceneParams,
+        h: &crate::mesh::Mesh,
+        p: &HeadPose,
+        seed: u64,
+    ) -> (SceneMesh, SceneDrawn, Vec<Vec3>) {
+        let mut s = SceneMesh::default();
+        let d = build_scene(params, &h.positions, &h.triangles, p, seed, &mut s);
+        let mut bent = h.positions.clone();
+        bend_neck(&d, &mut bent);
+        (s, d, bent)
     }
 
     #[test]
@@ -1507,17 +1520,7 @@ mod tests {
             for yaw in [0.0, 30.0] {
                 let p = pose(pitch, yaw, 0.0, 1000.0);
                 for seed in 0..3u64 {
-                    let mut s = SceneMesh::default();
-                    let d = build_scene(
-                        &only(true, false),
-                        &h.positions,
-                        &h.triangles,
-                        &p,
-                        seed,
-                        &mut s,
-                    );
-                    let mut bent = h.positions.clone();
-                    bend_neck(&d, &mut bent);
+                    let (s, _, bent) = bent_scene(&only(true, false), h, &p, seed);
                     let t = render(&posed(&p, &bent), &h.triangles, Some(&s));
                     for y in 0..479 {
                         for x in 0..640 {
@@ -1581,10 +1584,7 @@ mod tests {
                         long: (seed % 2) as f32 * 10.0,
                         bun: 0.0,
                     };
-                    let mut s = SceneMesh::default();
-                    let d = build_scene(&params, &h.positions, &h.triangles, &p, seed, &mut s);
-                    let mut bent = h.positions.clone();
-                    bend_neck(&d, &mut bent);
+                    let (s, _, bent) = bent_scene(&params, h, &p, seed);
                     let cam_b = posed(&p, &bent);
                     let t = render(&cam_b, &h.triangles, Some(&s));
                     // The head centre's pixel is never the body's (hair may hang over it when the
@@ -1622,17 +1622,7 @@ mod tests {
     fn neck_bend_leaves_the_face_alone_and_moves_the_stub() {
         let h = head();
         let p = pose(-40.0, 60.0, 0.0, 1000.0);
-        let mut s = SceneMesh::default();
-        let d = build_scene(
-            &only(true, false),
-            &h.positions,
-            &h.triangles,
-            &p,
-            3,
-            &mut s,
-        );
-        let mut bent = h.positions.clone();
-        bend_neck(&d, &mut bent);
+        let (_, _, bent) = bent_scene(&only(true, false), &h, &p, 3);
         let mut moved = 0;
         for (a, b) in h.positions.iter().zip(&bent) {
             if a.y < 100.0 && a.z < 40.0 || a.y < 40.0 {
@@ -1648,16 +1638,7 @@ mod tests {
         }
         assert!(moved > 100);
         // No body, no bend.
-        let d2 = build_scene(
-            &only(false, true),
-            &h.positions,
-            &h.triangles,
-            &p,
-            3,
-            &mut s,
-        );
-        let mut same = h.positions.clone();
-        bend_neck(&d2, &mut same);
+        let (_, _, same) = bent_scene(&only(false, true), &h, &p, 3);
         assert_eq!(same, h.positions);
     }
 
@@ -1903,37 +1884,44 @@ mod tests {
         assert!(partial.body && !partial.hair);
     }
 
+    /// The styles drawn follow the weights of [`HairStyles::default`] (400 scenes: each share
+    /// within 0.07 of its weight, about three standard deviations), and each style's mesh
+    /// stays small. Build time is measured by `gen bench` (render with body and hair), not here.
     #[test]
-    fn fast_enough() {
+    fn hair_styles_follow_their_weights() {
         let h = head();
         let p = pose(10.0, 30.0, 0.0, 1000.0);
         let mut s = SceneMesh::default();
         let params = SceneParams::default();
-        let n = 200;
-        let t0 = Instant::now();
-        let mut tris = 0;
-        for seed in 0..n {
-            let d = build_scene(&params, &h.positions, &h.triangles, &p, seed, &mut s);
-            tris += d.triangles;
-        }
-        let per = t0.elapsed().as_secs_f64() / n as f64;
+        let n = 400u64;
         let mut counts = std::collections::BTreeMap::new();
         for seed in 0..n {
             let d = build_scene(&params, &h.positions, &h.triangles, &p, seed, &mut s);
-            if let Some(hd) = d.hair {
-                let e = counts.entry(format!("{:?}", hd.style)).or_insert((0, 0));
-                e.0 += 1;
-                e.1 += hd.triangles;
-            }
+            let style = d.hair.as_ref().map_or(HairStyle::None, |hd| hd.style);
+            *counts.entry(format!("{style:?}")).or_insert(0u64) += 1;
+            assert!(
+                d.triangles < 12_000,
+                "seed {seed}: {} triangles",
+                d.triangles
+            );
         }
-        println!(
-            "build_scene body+hair: {:.3} ms per frame, {} triangles on average; hair {:?}",
-            per * 1e3,
-            tris / n as usize,
-            counts
-        );
-        // About 1 ms in the test profile (opt-level 1) on a loaded 2-core machine; generous bound.
-        assert!(per < 8e-3, "{per} s per scene");
+        println!("hair styles in {n} scenes: {counts:?}");
+        let w = HairStyles::default();
+        let total = w.none + w.short + w.volume + w.long + w.bun;
+        for (name, weight) in [
+            ("None", w.none),
+            ("Short", w.short),
+            ("Volume", w.volume),
+            ("Long", w.long),
+            ("Bun", w.bun),
+        ] {
+            let share = *counts.get(name).unwrap_or(&0) as f32 / n as f32;
+            assert!(
+                (share - weight / total).abs() < 0.07,
+                "{name}: share {share}, weight {}",
+                weight / total
+            );
+        }
     }
 
     #[test]

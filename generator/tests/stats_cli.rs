@@ -3,13 +3,27 @@
 //! and a missing folder is a clear error.
 
 mod common;
-use std::path::PathBuf;
-use std::process::Command;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
 
 fn fixtures() -> Option<PathBuf> {
     let dir =
         PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/fixtures/biwi/fanelli_demo");
     dir.join("frame_00100_depth.bin").exists().then_some(dir)
+}
+
+/// `gen stats --real REAL --synthetic SYNTH [--out OUT]`.
+fn stats(real: &Path, synth: &Path, out: Option<&Path>) -> Output {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_gen"));
+    c.arg("stats")
+        .arg("--real")
+        .arg(real)
+        .arg("--synthetic")
+        .arg(synth);
+    if let Some(o) = out {
+        c.arg("--out").arg(o);
+    }
+    c.output().expect("gen runs")
 }
 
 #[test]
@@ -27,16 +41,7 @@ fn stats_writes_the_report_the_table_and_the_montage() {
         String::from_utf8_lossy(&out.stderr)
     );
     let report = tmp.path().join("report");
-    let out = Command::new(env!("CARGO_BIN_EXE_gen"))
-        .arg("stats")
-        .arg("--real")
-        .arg(&real)
-        .arg("--synthetic")
-        .arg(&data)
-        .arg("--out")
-        .arg(&report)
-        .output()
-        .unwrap();
+    let out = stats(&real, &data, Some(&report));
     assert!(
         out.status.success(),
         "{}",
@@ -81,14 +86,7 @@ fn stats_writes_the_report_the_table_and_the_montage() {
 fn stats_of_a_missing_folder_is_a_clear_error() {
     let tmp = tempfile::tempdir().unwrap();
     let missing = tmp.path().join("no-such-folder");
-    let out = Command::new(env!("CARGO_BIN_EXE_gen"))
-        .arg("stats")
-        .arg("--real")
-        .arg(&missing)
-        .arg("--synthetic")
-        .arg(&missing)
-        .output()
-        .unwrap();
+    let out = stats(&missing, &missing, None);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("no-such-folder"), "{err}");

@@ -152,26 +152,6 @@ fn summary_of_the_real_frames() {
 }
 
 #[test]
-fn timing_per_frame() {
-    let Some(dir) = fixtures() else { return };
-    let d = read_depth_bin(&dir.join("frame_00100_depth.bin"));
-    let c = read_pose_centre(&dir.join("frame_00100_pose.bin"));
-    // Minimum and median over repeated runs: the minimum is the cost without other load.
-    let mut ms: Vec<f64> = (0..30)
-        .map(|_| {
-            let t = std::time::Instant::now();
-            std::hint::black_box(frame_stats(&d, &Intrinsics::KINECT_V1, c));
-            t.elapsed().as_secs_f64() * 1e3
-        })
-        .collect();
-    ms.sort_by(f64::total_cmp);
-    eprintln!(
-        "frame_stats on a 640x480 Biwi frame: min {:.2} ms, median {:.2} ms (this build profile)",
-        ms[0], ms[15]
-    );
-}
-
-#[test]
 fn montage_of_the_real_frames() {
     let Some(dir) = fixtures() else { return };
     let k = Intrinsics::KINECT_V1;
