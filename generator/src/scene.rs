@@ -345,7 +345,9 @@ pub fn build_scene(
     let axis = neck_axis(head_verts);
     let mut kin = Kinematics::draw(params, axis, pose, stage_seed(seed, 0xB0D1));
     let bend = kin.bend(pose, head_verts);
-    kin.cover_stub(pose, &bend, head_verts);
+    if params.body {
+        kin.cover_stub(pose, &bend, head_verts);
+    }
     let r = pose.rotation.as_mat3();
     let c = pose.center.as_vec3();
     let mut drawn = SceneDrawn {
@@ -525,10 +527,10 @@ impl Kinematics {
 
     /// Move the torso forward (along its own z) until the open lower rim of the head mesh's neck
     /// stub, bent with the neck, lies inside the chest (the stub then enters the torso without a
-    /// step). The ICT stub flares into the top of the
-    /// shoulders, wider and further forward than the neck tube the chest is placed from; with
-    /// the chin up it came out in front of the chest, a bib whose lower edge stood 30-70 mm
-    /// proud of the torso (a step no real neck has, and a line of holes in the sensed frame).
+    /// step). The ICT stub flares into the top of the shoulders, wider and further forward than
+    /// the neck tube the chest is placed from; with the chin up it came out in front of the
+    /// chest, a bib whose lower edge stood 30-70 mm proud of the torso (a step no real neck has,
+    /// and a line of holes in the sensed frame).
     fn cover_stub(&mut self, pose: &HeadPose, bend: &NeckBend, head: &[Vec3]) {
         const MARGIN_MM: f32 = 4.0;
         const RIM_MM: f32 = 15.0;
