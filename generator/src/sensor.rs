@@ -690,7 +690,6 @@ struct V1Work {
     col_inv: Vec<u32>,
     inv_flag: Vec<u8>,
     col_span: Vec<f32>,
-    edge_row: Vec<bool>,
     edges: Vec<u32>,
     dropped: Vec<bool>,
     seeds: Vec<usize>,
@@ -1378,17 +1377,11 @@ fn v1_windows(r: &Region, d: &KinectV1Drawn, win: usize, wk: &mut V1Work) {
     // The near side of a step: a valid pixel whose left neighbour is farther by more than
     // `STEP_K` (an invalid neighbour is -inf, never farther). Steps are few (silhouettes and
     // occlusions): listed, not imaged.
-    sized(&mut wk.edge_row, w);
     wk.edges.clear();
     for y in 0..h {
         let row = &k[y * w..(y + 1) * w];
-        let ne = &mut wk.edge_row[..w];
-        ne[0] = false;
         for x in 1..w {
-            ne[x] = row[x] != INVALID && row[x - 1] - row[x] > STEP_K;
-        }
-        for (x, &e) in ne.iter().enumerate() {
-            if e {
+            if row[x] != INVALID && row[x - 1] - row[x] > STEP_K {
                 wk.edges.push((y * w + x) as u32);
             }
         }

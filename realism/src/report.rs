@@ -184,22 +184,10 @@ impl Report {
             "-".repeat(name_w + 2 + 10 + 2 + 23 + 2 + 10 + 2 + 7 + 2 + 7)
         );
         for r in &self.rows {
-            let range = match (r.real.min, r.real.max) {
-                (Some(lo), Some(hi)) => format!("[{}, {}]", num(lo), num(hi)),
-                _ => "-".to_string(),
-            };
+            let [mean, range, synth, ratio, verdict] = r.cells(num, "-", 3);
             out += &format!(
-                "{:<name_w$}  {:>10}  {:>23}  {:>10}  {:>7}  {}\n",
-                r.name,
-                r.real.mean.map_or("-".into(), num),
-                range,
-                r.synthetic.mean.map_or("-".into(), num),
-                r.ratio.map_or("-".into(), |x| format!("{x:.3}")),
-                if r.context {
-                    format!("{} (context)", r.verdict.as_str())
-                } else {
-                    r.verdict.as_str().to_string()
-                },
+                "{:<name_w$}  {mean:>10}  {range:>23}  {synth:>10}  {ratio:>7}  {verdict}\n",
+                r.name
             );
         }
         out += &format!(
@@ -207,6 +195,31 @@ impl Report {
             self.ok, self.off, self.no_data
         );
         out
+    }
+}
+
+impl ReportRow {
+    /// The row's real mean, real range, synthetic mean, ratio and verdict as printed: numbers by
+    /// `num`, `missing` where undefined, the ratio with `ratio_digits` decimals.
+    fn cells(&self, num: fn(f64) -> String, missing: &str, ratio_digits: usize) -> [String; 5] {
+        let opt = |v: Option<f64>| v.map_or(missing.to_string(), num);
+        let range = match (self.real.min, self.real.max) {
+            (Some(lo), Some(hi)) => format!("[{}, {}]", num(lo), num(hi)),
+            _ => missing.to_string(),
+        };
+        let verdict = if self.context {
+            format!("{} (context)", self.verdict.as_str())
+        } else {
+            self.verdict.as_str().to_string()
+        };
+        [
+            opt(self.real.mean),
+            range,
+            opt(self.synthetic.mean),
+            self.ratio
+                .map_or(missing.to_string(), |x| format!("{x:.ratio_digits$}")),
+            verdict,
+        ]
     }
 }
 
@@ -219,24 +232,10 @@ impl Report {
              |---|---:|---:|---:|---:|---|\n",
         );
         for r in &self.rows {
-            let opt = |v: Option<f64>| v.map_or("–".to_string(), md_num);
-            let range = match (r.real.min, r.real.max) {
-                (Some(lo), Some(hi)) => format!("[{}, {}]", md_num(lo), md_num(hi)),
-                _ => "–".to_string(),
-            };
-            let verdict = if r.context {
-                format!("{} (context)", r.verdict.as_str())
-            } else {
-                r.verdict.as_str().to_string()
-            };
+            let [mean, range, synth, ratio, verdict] = r.cells(md_num, "–", 2);
             out += &format!(
-                "| {} | {} | {} | {} | {} | {} |\n",
-                r.name,
-                opt(r.real.mean),
-                range,
-                opt(r.synthetic.mean),
-                r.ratio.map_or("–".into(), |x| format!("{x:.2}")),
-                verdict
+                "| {} | {mean} | {range} | {synth} | {ratio} | {verdict} |\n",
+                r.name
             );
         }
         out += &format!(

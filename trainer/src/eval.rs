@@ -58,10 +58,7 @@ impl Trained {
         Ok(plain
             .iter()
             .zip(back)
-            .map(|(p, m)| {
-                let m = unmirror(m.map(f64::from));
-                std::array::from_fn(|k| 0.5 * (p[k] + m[k] as f32))
-            })
+            .map(|(p, m)| mirror_mean(p.map(f64::from), m.map(f64::from)).map(|v| v as f32))
             .collect())
     }
 
@@ -161,6 +158,13 @@ pub fn load_trained_with(run: &Path, backend: BackendKind, engine: Engine) -> Re
 /// the unmirrored frame ([`EulerDeg::mirrored`] is its own inverse).
 pub fn unmirror(y: [f64; 3]) -> [f64; 3] {
     EulerDeg::new(y[0], y[1], y[2]).mirrored().as_array()
+}
+
+/// The mean of a prediction and the prediction of its mirrored input, mapped back
+/// ([`unmirror`]): `--mirror-average`'s test-time augmentation.
+pub fn mirror_mean(plain: [f64; 3], mirrored: [f64; 3]) -> [f64; 3] {
+    let m = unmirror(mirrored);
+    std::array::from_fn(|k| 0.5 * (plain[k] + m[k]))
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -287,10 +291,7 @@ pub fn evaluate(
     let mut pred = predict(false)?;
     if t.mirror_average {
         for (p, m) in pred.iter_mut().zip(predict(true)?) {
-            let m = unmirror(m);
-            for k in 0..3 {
-                p[k] = 0.5 * (p[k] + m[k]);
-            }
+            *p = mirror_mean(*p, m);
         }
     }
     let fps = idx.len() as f64 / t0.elapsed().as_secs_f64();
