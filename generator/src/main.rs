@@ -13,6 +13,7 @@ use headgen::layout::{self, Layout};
 use headgen::sample::{Placement, PoseDistribution, Range};
 use headgen::scene::SceneParams;
 use headgen::sensor::Sensor;
+use headgen::sensor::set_param;
 use headgen::writer::{FrameRenderer, Shard, generate_with};
 use headpose_core::CameraPreset;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -96,6 +97,11 @@ struct SceneArgs {
     /// `sensor` in config.json (an unknown name lists the known ones).
     #[arg(long = "sensor-set", value_name = "NAME=VALUE")]
     sensor_set: Vec<String>,
+    /// Override a scene parameter, NAME=VALUE or NAME=MIN..MAX (repeatable), e.g.
+    /// --scene-set hair_styles.long=0 --scene-set shoulder_width=380..440. Names are the fields
+    /// of `scene` in config.json, dotted for nested ones (an unknown name lists the known ones).
+    #[arg(long = "scene-set", value_name = "NAME=VALUE")]
+    scene_set: Vec<String>,
     /// Identity numbers to draw from, START..END (END exclusive). Identity N is the same person
     /// in every dataset, so disjoint ranges give disjoint people (e.g. 1000..1100 for a test set).
     #[arg(long, default_value = "0..100")]
@@ -305,6 +311,15 @@ fn build_config(
     }
     let source = HeadSource::load(&scene.meshes, identities.clone(), scene.identity_scale)
         .with_context(|| format!("loading head meshes from `{}`", scene.meshes))?;
+    let mut scene_params = SceneParams {
+        body: !scene.no_body,
+        hair: !scene.no_hair,
+        accessories: scene.accessories.clamp(0.0, 1.0),
+        ..SceneParams::default()
+    };
+    for kv in &scene.scene_set {
+        set_param(&mut scene_params, kv).map_err(|e| anyhow::anyhow!("--scene-set `{kv}`: {e}"))?;
+    }
     let cfg = GenConfig {
         count,
         seed,
@@ -322,12 +337,7 @@ fn build_config(
         sensor,
         exr,
         two_sided: scene.two_sided,
-        scene: SceneParams {
-            body: !scene.no_body,
-            hair: !scene.no_hair,
-            accessories: scene.accessories.clamp(0.0, 1.0),
-            ..SceneParams::default()
-        },
+        scene: scene_params,
         look,
         renderer: Renderer::Cpu,
     };

@@ -77,9 +77,10 @@ impl Sensor {
     }
 }
 
-/// Set one field of a sensor's parameter struct from `name=value` or `name=min..max` (its JSON
-/// field names; ranges take either form, plain numbers the first). The one override mechanism of
-/// every sensor model.
+/// Set one field of a parameter struct from `name=value` or `name=min..max` (its JSON field
+/// names; a dotted name such as `hair_styles.short` reaches into a nested struct; ranges take
+/// either form, plain numbers the first, flags `true`/`false`). The one override mechanism of
+/// every sensor model and of the scene.
 pub fn set_param<T: Serialize + DeserializeOwned>(
     params: &mut T,
     assignment: &str,
@@ -88,17 +89,45 @@ pub fn set_param<T: Serialize + DeserializeOwned>(
         .split_once('=')
         .ok_or_else(|| "expected NAME=VALUE".to_string())?;
     let mut json = serde_json::to_value(&*params).map_err(|e| e.to_string())?;
-    let obj = json
-        .as_object_mut()
-        .ok_or_else(|| "parameters are not a struct".to_string())?;
-    let mut names: Vec<String> = obj.keys().cloned().collect();
-    names.sort();
-    let slot = obj
-        .get_mut(name.trim())
-        .ok_or_else(|| format!("unknown parameter `{name}`; known: {}", names.join(", ")))?;
-    *slot = if slot.is_object() {
+    let mut slot = &mut json;
+    let mut path = String::new();
+    for part in name.trim().split('.') {
+        let obj = slot
+            .as_object_mut()
+            .ok_or_else(|| format!("`{path}` is a value, not a group of parameters"))?;
+        let mut names: Vec<String> = obj.keys().cloned().collect();
+        names.sort();
+        let known = names.join(", ");
+        slot = obj.get_mut(part).ok_or_else(|| {
+            let full = if path.is_empty() {
+                part.to_string()
+            } else {
+                format!("{path}.{part}")
+            };
+            format!("unknown parameter `{full}`; known: {known}")
+        })?;
+        path = if path.is_empty() {
+            part.to_string()
+        } else {
+            format!("{path}.{part}")
+        };
+    }
+    let is_range = slot
+        .as_object()
+        .is_some_and(|o| o.len() == 2 && o.contains_key("min") && o.contains_key("max"));
+    *slot = if is_range {
         let r: Range = value.parse()?;
         serde_json::to_value(r).map_err(|e| e.to_string())?
+    } else if slot.is_object() {
+        return Err(format!(
+            "`{path}` is a group of parameters: set one of its fields, `{path}.NAME=VALUE`"
+        ));
+    } else if slot.is_boolean() {
+        let v: bool = value
+            .trim()
+            .parse()
+            .map_err(|_| format!("`{value}` is not true or false"))?;
+        serde_json::json!(v)
     } else if slot.is_u64() {
         let v: u64 = value
             .trim()
@@ -177,42 +206,46 @@ pub struct KinectV1 {
     pub wall_mm: Range,
 }
 
-/// Defaults: kinect.md Part 2, with five values refitted here against the three Biwi fixture
-/// frames (`gen stats`, ICT heads at matched pose and distance): disparity noise 0.35 (0.5 gave a
-/// neighbour-equality rate of 0.53 against the real 0.65), window invalid-share limit 0.5 and
-/// spread 16 raw (the 17 % / 8 limits eroded 4 px around every hole and step), grazing dropout
-/// from 78 to 89 degrees and eye seeds 0.02 (the face is almost hole-free in real frames).
-/// The noise fit predates the jitter's change to edges only (stage 2): now 0.35 gives an
-/// equality rate of 0.62 and a patch RMS of 0.92 mm, 0.5 gives 0.60 and 1.06 mm (real 0.65 and
-/// 1.07), both within the report's tolerance, so it was left alone.
+/// Defaults: kinect.md Part 2's stages; their values fitted (session 18) against the three Biwi
+/// fixture frames with `gen stats` (ICT heads at matched pose, distance and image position), as
+/// Part 2 intends ("the defaults are meant to reproduce Part 4"): a local search over the twelve
+/// free values, scored on all 61 statistics of 40 frames of seed 0, with the material seed rates
+/// held at physical floors (hair 0.005, eye 0.02, skin 2e-4: real holes cluster there), rounded,
+/// then checked on 60 frames of seeds 7 and 11 it had not seen (42 -> 51 of 61 ok on seed 7).
+/// What moved: grazing dropout 78..89 -> 82..84.5 degrees (the real contours lose few pixels but
+/// keep the steep ones' jumps), window invalid-share limit 0.5 -> 0.2 with the disparity-spread
+/// limit 16 -> 24 raw (an erosion of holes and contours, not of slopes), lateral jitter 0.5 ->
+/// 0.4 px on a 5 px grid, smaller material blobs (median 1.5 px, log-sd 0.6: the real blobs are
+/// mostly 1-4 px) from fewer seeds (skin 5e-4 -> 2.5e-4, hair 0.01 -> 0.005). What the fit
+/// cannot reach is geometric: the shadows beside ears and long hair (see the README).
 fn default_jitter_corr() -> Range {
     Range::new(JITTER_CORR_PX, JITTER_CORR_PX)
 }
 
 /// Default grid spacing of the lateral jitter (px), [`KinectV1::jitter_corr_px`].
-const JITTER_CORR_PX: f64 = 4.0;
+const JITTER_CORR_PX: f64 = 5.0;
 
 impl Default for KinectV1 {
     fn default() -> Self {
         let v = |x: f64| Range::new(x, x);
         KinectV1 {
             baseline_mm: v(75.0),
-            jitter_px: v(0.5),
+            jitter_px: v(0.4),
             noise_k: v(0.35),
             noise_corr_px: v(1.5),
             jitter_corr_px: v(JITTER_CORR_PX),
             window_px: 9,
-            window_invalid_share: v(0.5),
-            window_spread_k: v(16.0),
-            angle_start_deg: v(78.0),
-            angle_end_deg: v(89.0),
+            window_invalid_share: v(0.2),
+            window_spread_k: v(24.0),
+            angle_start_deg: v(82.0),
+            angle_end_deg: v(84.5),
             blobs: BlobDropout {
-                dropout_hair: v(0.01),
+                dropout_hair: v(0.005),
                 dropout_eye: v(0.02),
                 dropout_glasses: v(0.6),
-                dropout_skin: v(0.0005),
-                blob_median_px: 3.0,
-                blob_log_sd: 1.3,
+                dropout_skin: v(0.00025),
+                blob_median_px: 1.5,
+                blob_log_sd: 0.6,
                 blob_max_px: 160,
             },
             z_min_mm: v(500.0),
@@ -230,7 +263,7 @@ impl KinectV1 {
             noise_k: Range::new(0.3, 0.8),
             noise_corr_px: Range::new(1.0, 2.5),
             window_invalid_share: Range::new(0.1, 0.3),
-            window_spread_k: Range::new(4.0, 16.0),
+            window_spread_k: Range::new(8.0, 32.0),
             angle_start_deg: Range::new(60.0, 72.0),
             angle_end_deg: Range::new(80.0, 88.0),
             blobs: BlobDropout {
@@ -1911,6 +1944,33 @@ fn correlated_noise(r: &Region, sigma: f32, seed: u64) -> Vec<f32> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Dotted names reach nested groups (the scene's hair mix), flags take true/false, and every
+    /// wrong name or value is an error that names it, never a silent no-op.
+    #[test]
+    fn set_param_reaches_nested_fields_and_names_every_mistake() {
+        use crate::scene::SceneParams;
+        let mut p = SceneParams::default();
+        set_param(&mut p, "hair_styles.long=0").unwrap();
+        set_param(&mut p, "hair=false").unwrap();
+        set_param(&mut p, "shoulder_width=380..440").unwrap();
+        set_param(&mut p, "accessories=0.25").unwrap();
+        assert_eq!(p.hair_styles.long, 0.0);
+        assert!(!p.hair);
+        assert_eq!(p.shoulder_width, Range::new(380.0, 440.0));
+        assert_eq!(p.accessories, 0.25);
+        let err = |a: &str| set_param(&mut SceneParams::default(), a).unwrap_err();
+        assert!(err("hair_styles.curly=1").contains("unknown parameter `hair_styles.curly`"));
+        assert!(
+            err("hair_styles.curly=1").contains("short"),
+            "lists the known names"
+        );
+        assert!(err("hair_styles=1").contains("group of parameters"));
+        assert!(err("hair.x=1").contains("`hair` is a value"));
+        assert!(err("hair=maybe").contains("not true or false"));
+        assert!(err("accessories=lots").contains("not a number"));
+        assert!(err("accessories").contains("NAME=VALUE"));
+    }
 
     #[test]
     fn correlated_jitter_has_the_set_spread_and_is_smooth() {

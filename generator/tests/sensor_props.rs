@@ -190,9 +190,19 @@ proptest! {
 
         let eroded = s.sense(&k, &Sensor::KinectV1(Box::new(v1_exact(true))), seed);
         let (_, left, _, right) = edges(&eroded, zn);
-        let half = (KinectV1::default().window_px / 2) as f64;
+        // Erosion adds at most half a window on the far side (the spread rule, where the window
+        // reaches across a narrow shadow), or up to `share_px` on each side of the shadow: a
+        // window centred d px from a vertical invalid run holds (half + 1 - d) invalid columns of
+        // `window_px`, and fails above the invalid-share limit.
+        let d = KinectV1::default();
+        let half = (d.window_px / 2) as f64;
+        let share_px = (1..=d.window_px / 2)
+            .filter(|&dx| {
+                (half + 1.0 - dx as f64) / d.window_px as f64 > d.window_invalid_share.min
+            })
+            .count() as f64;
         prop_assert!(
-            left as f64 >= w - 1.0 && left as f64 <= w + half + 1.0,
+            left as f64 >= w - 1.0 && left as f64 <= w + half.max(2.0 * share_px) + 1.0,
             "eroded shadow {left} px, formula {w:.2} px"
         );
         prop_assert_eq!(right, 0, "eroded: no gap right of the near surface");
