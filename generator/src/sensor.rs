@@ -123,17 +123,9 @@ pub fn set_param<T: Serialize + DeserializeOwned>(
             "`{path}` is a group of parameters: set one of its fields, `{path}.NAME=VALUE`"
         ));
     } else if slot.is_boolean() {
-        let v: bool = value
-            .trim()
-            .parse()
-            .map_err(|_| format!("`{value}` is not true or false"))?;
-        serde_json::json!(v)
+        parsed::<bool>(value, "true or false")?
     } else if slot.is_u64() {
-        let v: u64 = value
-            .trim()
-            .parse()
-            .map_err(|_| format!("`{value}` is not a whole number"))?;
-        serde_json::json!(v)
+        parsed::<u64>(value, "a whole number")?
     } else {
         let v: f64 = value
             .trim()
@@ -145,6 +137,18 @@ pub fn set_param<T: Serialize + DeserializeOwned>(
     };
     *params = serde_json::from_value(json).map_err(|e| format!("`{value}`: {e}"))?;
     Ok(())
+}
+
+/// `value` parsed as a `T`, as JSON, or an error saying what it should have been.
+fn parsed<T: std::str::FromStr + Serialize>(
+    value: &str,
+    what: &str,
+) -> Result<serde_json::Value, String> {
+    let v: T = value
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{value}` is not {what}"))?;
+    Ok(serde_json::json!(v))
 }
 
 /// Material blob dropout, shared by the Kinect models: seed probability per pixel by material,
