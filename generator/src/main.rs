@@ -283,6 +283,16 @@ fn build_config(
             .set(kv)
             .map_err(|e| anyhow::anyhow!("--sensor-set `{kv}`: {e}"))?;
     }
+    let mut scene_params = SceneParams {
+        body: !scene.no_body,
+        hair: !scene.no_hair,
+        accessories: scene.accessories,
+        ..SceneParams::default()
+    };
+    for kv in &scene.scene_set {
+        set_param(&mut scene_params, kv).map_err(|e| anyhow::anyhow!("--scene-set `{kv}`: {e}"))?;
+    }
+    scene_params.accessories = scene_params.accessories.clamp(0.0, 1.0);
     let look = Look::named(&scene.look)
         .with_context(|| format!("--look `{}`: expected biwi or scene", scene.look))?;
     let poses = PoseDistribution::named(&scene.poses, scene.pitch, scene.yaw, scene.roll)
@@ -311,15 +321,6 @@ fn build_config(
     }
     let source = HeadSource::load(&scene.meshes, identities.clone(), scene.identity_scale)
         .with_context(|| format!("loading head meshes from `{}`", scene.meshes))?;
-    let mut scene_params = SceneParams {
-        body: !scene.no_body,
-        hair: !scene.no_hair,
-        accessories: scene.accessories.clamp(0.0, 1.0),
-        ..SceneParams::default()
-    };
-    for kv in &scene.scene_set {
-        set_param(&mut scene_params, kv).map_err(|e| anyhow::anyhow!("--scene-set `{kv}`: {e}"))?;
-    }
     let cfg = GenConfig {
         count,
         seed,

@@ -95,7 +95,15 @@ fn kinect_v2_sensor_uses_the_kinect_v2_camera_by_default() {
 #[test]
 fn bad_look_and_sensor_values_are_explained() {
     let tmp = tempfile::tempdir().unwrap();
-    let cases: [(&[&str], &str); 4] = [
+    let cases: [(&[&str], &str); 6] = [
+        (
+            &["--scene-set", "hair_styles.curly=1"],
+            "--scene-set `hair_styles.curly=1`: unknown parameter `hair_styles.curly`",
+        ),
+        (
+            &["--scene-set", "body=sometimes"],
+            "`sometimes` is not true or false",
+        ),
         (
             &["--look", "studio"],
             "--look `studio`: expected biwi or scene",
