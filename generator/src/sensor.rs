@@ -95,22 +95,21 @@ pub fn set_param<T: Serialize + DeserializeOwned>(
         let obj = slot
             .as_object_mut()
             .ok_or_else(|| format!("`{path}` is a value, not a group of parameters"))?;
-        let mut names: Vec<String> = obj.keys().cloned().collect();
-        names.sort();
-        let known = names.join(", ");
-        slot = obj.get_mut(part).ok_or_else(|| {
-            let full = if path.is_empty() {
-                part.to_string()
-            } else {
-                format!("{path}.{part}")
-            };
-            format!("unknown parameter `{full}`; known: {known}")
-        })?;
         path = if path.is_empty() {
             part.to_string()
         } else {
             format!("{path}.{part}")
         };
+        let mut names: Vec<&String> = obj.keys().collect();
+        names.sort();
+        let known = names
+            .iter()
+            .map(|n| n.as_str())
+            .collect::<Vec<_>>()
+            .join(", ");
+        slot = obj
+            .get_mut(part)
+            .ok_or_else(|| format!("unknown parameter `{path}`; known: {known}"))?;
     }
     let is_range = slot
         .as_object()
@@ -210,6 +209,13 @@ pub struct KinectV1 {
     pub wall_mm: Range,
 }
 
+fn default_jitter_corr() -> Range {
+    Range::new(JITTER_CORR_PX, JITTER_CORR_PX)
+}
+
+/// Default grid spacing of the lateral jitter (px), [`KinectV1::jitter_corr_px`].
+const JITTER_CORR_PX: f64 = 5.0;
+
 /// Defaults: kinect.md Part 2's stages; their values fitted (session 18) against the three Biwi
 /// fixture frames with `gen stats` (ICT heads at matched pose, distance and image position), as
 /// Part 2 intends ("the defaults are meant to reproduce Part 4"): a local search over the twelve
@@ -222,13 +228,6 @@ pub struct KinectV1 {
 /// 0.4 px on a 5 px grid, smaller material blobs (median 1.5 px, log-sd 0.6: the real blobs are
 /// mostly 1-4 px) from fewer seeds (skin 5e-4 -> 2.5e-4, hair 0.01 -> 0.005). What the fit
 /// cannot reach is geometric: the shadows beside ears and long hair (see the README).
-fn default_jitter_corr() -> Range {
-    Range::new(JITTER_CORR_PX, JITTER_CORR_PX)
-}
-
-/// Default grid spacing of the lateral jitter (px), [`KinectV1::jitter_corr_px`].
-const JITTER_CORR_PX: f64 = 5.0;
-
 impl Default for KinectV1 {
     fn default() -> Self {
         let v = |x: f64| Range::new(x, x);
@@ -259,7 +258,8 @@ impl Default for KinectV1 {
 }
 
 impl KinectV1 {
-    /// Part 2's per-frame randomisation ranges (domain randomisation).
+    /// Part 2's per-frame randomisation ranges (domain randomisation), but for the window's
+    /// spread limit: 8..32 raw around the fitted default of 24 (Part 2's 4..16 lies below it).
     pub fn randomised() -> Self {
         KinectV1 {
             baseline_mm: Range::new(73.0, 77.0),
