@@ -135,7 +135,14 @@ fn fast_and_burn_engines_train_alike() {
             progress: false,
             ..TrainOptions::default()
         };
-        (train(&cfg, &opts).unwrap(), opts)
+        // One thread: burn flex's parallel sums change order with the thread schedule, and at
+        // two threads under load its epoch loss moved by up to 2 % from run to run (the fast
+        // engine's chunking does not depend on threads); on one thread both repeat exactly.
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        (pool.install(|| train(&cfg, &opts)).unwrap(), opts)
     };
     let (fast, fast_opts) = run(Engine::Fast, "fast");
     let (burn, _) = run(Engine::Burn, "burn");
