@@ -21,4 +21,4 @@ pub use dataset::Dataset;
 pub use depth::DepthImage;
 pub use error::{Error, Result};
 pub use label::FrameLabel;
-pub use pose::{Convention, EulerDeg, HeadPose};
+pub use pose::{BIWI_CENTRE_IN_HEAD_FRAME, Convention, EulerDeg, HeadPose};

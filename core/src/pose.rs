@@ -154,6 +154,35 @@ impl HeadPose {
     pub fn rotation_rows(&self) -> [[f64; 3]; 3] {
         rows(&self.rotation)
     }
+    /// The same pose with its centre moved to the head-frame point `p` (mm): rotation kept,
+    /// centre `R p + c`. `recentred(-p)` undoes `recentred(p)`.
+    pub fn recentred(&self, p: DVec3) -> HeadPose {
+        HeadPose {
+            rotation: self.rotation,
+            center: self.head_to_camera(p),
+        }
+    }
+}
+
+/// Biwi's head centre in the project's head frame (mm; origin the midpoint of the eyeball
+/// centres, y down, z from the face to the back of the head). Biwi's ground truth puts its centre
+/// lower on the face and deeper than our origin: rendered at the three fixture frames' labelled
+/// poses, ICT heads match the real depth best with the rotation as labelled and the face 26-27 px
+/// (41-43 mm) higher in the image and ~12 mm nearer (`scripts/frame_offset.py`, one subject).
+/// Biwi labels are moved to our origin when read and back when written, so crops of real and
+/// generated frames centre on the same point of the head.
+pub const BIWI_CENTRE_IN_HEAD_FRAME: DVec3 = DVec3::new(0.0, 42.0, 12.0);
+
+impl HeadPose {
+    /// A Biwi ground-truth pose (centre: Biwi's head centre) as a project pose (centre: the
+    /// head-frame origin).
+    pub fn from_biwi_centre(&self) -> HeadPose {
+        self.recentred(-BIWI_CENTRE_IN_HEAD_FRAME)
+    }
+    /// A project pose as Biwi's ground truth would give it (centre: Biwi's head centre).
+    pub fn to_biwi_centre(&self) -> HeadPose {
+        self.recentred(BIWI_CENTRE_IN_HEAD_FRAME)
+    }
 }
 
 /// Rows of a matrix (glam stores columns).
@@ -281,6 +310,22 @@ mod tests {
     }
 
     proptest! {
+        /// Biwi's centre and ours are the same rigid point of the head in every pose: the
+        /// conversion round-trips, keeps the rotation, and moves the centre by the offset's length.
+        #[test]
+        fn biwi_centre_conversion_is_rigid_and_round_trips(
+            p in -89.0f64..89.0, y in -89.0f64..89.0, r in -179.0f64..179.0,
+            cx in -300.0f64..300.0, cy in -300.0f64..300.0, cz in 400.0f64..2000.0,
+        ) {
+            let ours = HeadPose::from_euler(EulerDeg::new(p, y, r), DVec3::new(cx, cy, cz));
+            let biwi = ours.to_biwi_centre();
+            prop_assert_eq!(biwi.rotation, ours.rotation);
+            let moved = (biwi.center - ours.center).length();
+            prop_assert!((moved - BIWI_CENTRE_IN_HEAD_FRAME.length()).abs() < 1e-9);
+            prop_assert!((biwi.center - ours.head_to_camera(BIWI_CENTRE_IN_HEAD_FRAME)).length() < 1e-9);
+            prop_assert!((biwi.from_biwi_centre().center - ours.center).length() < 1e-9);
+        }
+
         #[test]
         fn mirrored_angles_are_the_mirrored_rotation(
             p in -89.0f64..89.0, y in -89.0f64..89.0, r in -179.0f64..179.0,

@@ -76,7 +76,15 @@ fn fixture_folder_opens_as_a_single_sequence() {
     {
         assert_eq!(f.pose_source, PoseSource::Bin);
         assert_eq!(l.convention, Convention::PROJECT);
-        assert!((l.center_px[0] - px.0).abs() < 1e-3 && (l.center_px[1] - px.1).abs() < 1e-3);
+        // datasets.md's vectors are Biwi's centre (`pose`); the label is at our origin.
+        let c = Intrinsics::KINECT_V1.project(f.pose.center).unwrap();
+        assert!((c.x - px.0).abs() < 1e-3 && (c.y - px.1).abs() < 1e-3);
+        let ours = f.pose.from_biwi_centre().center;
+        assert!((DVec3::from_array(l.center_mm) - ours).length() < 1e-9);
+        assert!(
+            l.center_px[1] < px.1 - 20.0,
+            "our origin is higher on the face than Biwi's centre"
+        );
         assert!(
             (l.pitch - a.0).abs() < 1e-3
                 && (l.yaw - a.1).abs() < 1e-3
@@ -135,7 +143,9 @@ fn biwi_export_load_round_trip_in_every_accepted_layout() {
             assert_eq!(got, vec![3, 4, 10], "gaps are fine");
             for (f, (_, d, p)) in s.frames.iter().zip(&frames) {
                 assert_eq!(f.pose_source, PoseSource::Txt);
-                assert_pose_close(&f.pose, p, 1e-3, 1e-3);
+                // The files hold Biwi's centre; the pose read back, moved to our origin, is p.
+                assert_pose_close(&f.pose, &p.to_biwi_centre(), 1e-3, 1e-3);
+                assert_pose_close(&f.pose.from_biwi_centre(), p, 1e-3, 1e-3);
                 assert_eq!(&f.load_depth().unwrap(), d);
                 let l = f.label(&ds.root);
                 assert_eq!(
@@ -507,7 +517,7 @@ fn single_frames_open_from_their_depth_file() {
         (f.sequence, f.frame, f.pose_source),
         (Some(12), 7, PoseSource::Txt)
     );
-    assert_pose_close(&f.pose, &p, 1e-9, 1e-9);
+    assert_pose_close(&f.pose.from_biwi_centre(), &p, 1e-9, 1e-9);
     // Errors name the file.
     let e = biwi::open_frame(seq.join("frame_00008_depth.bin"), None).unwrap_err();
     assert!(e.to_string().contains("frame_00008_depth.bin"), "{e}");

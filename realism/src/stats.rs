@@ -434,9 +434,16 @@ pub fn frame_stats(depth: &DepthImage, k: &Intrinsics, center_mm: DVec3) -> Fram
     st
 }
 
-/// [`frame_stats`] of a generated frame, with the intrinsics and head centre of its label.
+/// [`frame_stats`] of a labelled frame (generated, or real through the Biwi loader), with its
+/// intrinsics and the head centre as Biwi's ground truth places it (kinect.md Part 3 and 4 use
+/// Biwi's centre; a label's centre is the project's head-frame origin, see
+/// [`headpose_core::BIWI_CENTRE_IN_HEAD_FRAME`]).
 pub fn label_frame_stats(depth: &DepthImage, label: &FrameLabel) -> FrameStats {
-    frame_stats(depth, &label.intrinsics, DVec3::from_array(label.center_mm))
+    frame_stats(
+        depth,
+        &label.intrinsics,
+        label.pose().to_biwi_centre().center,
+    )
 }
 
 fn hole_blob_stats(holes: &Mask, person_px: u64) -> HoleBlobStats {

@@ -193,7 +193,8 @@ fn dataset_round_trip_compares_equal() {
         let path = tmp.path().join(&file);
         std::fs::create_dir_all(path.parent().unwrap()).unwrap();
         d.write_png(&path).unwrap();
-        let pose = HeadPose::from_euler(e, c);
+        // A label carries the project's origin; the statistics move it back to Biwi's centre.
+        let pose = HeadPose::from_euler(e, c).from_biwi_centre();
         let label = FrameLabel::new(i as u64, file, &pose, k, "biwi".into(), 0);
         labels += &serde_json::to_string(&label).unwrap();
         labels.push('\n');

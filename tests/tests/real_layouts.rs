@@ -58,7 +58,8 @@ fn biwi_layout_round_trips_through_the_loader() {
         assert_eq!(f.intrinsics, l.intrinsics);
         let err = geodesic_deg(&f.pose.rotation, &l.pose().rotation);
         assert!(err < 1e-3, "frame {}: rotation off by {err} degrees", l.id);
-        let dc = (f.pose.center - l.pose().center).length();
+        // The files hold Biwi's head centre; moved to our origin it is the label's.
+        let dc = (f.pose.from_biwi_centre().center - l.pose().center).length();
         assert!(dc < 1e-3, "frame {}: centre off by {dc} mm", l.id);
     }
     // A layout export is written whole: an existing folder is refused, not mixed into.

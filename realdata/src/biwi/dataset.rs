@@ -129,12 +129,14 @@ impl BiwiFrame {
         Ok(img)
     }
 
-    /// The frame as a project label (`file` relative to `root` where possible).
+    /// The frame as a project label (`file` relative to `root` where possible), its centre
+    /// moved from Biwi's head centre to the project's head-frame origin
+    /// ([`headpose_core::BIWI_CENTRE_IN_HEAD_FRAME`]); `pose` keeps Biwi's own.
     pub fn label(&self, root: &Path) -> FrameLabel {
         headpose_core::FrameLabel::new(
             self.id(),
             crate::relative_file(&self.depth_path, root),
-            &self.pose,
+            &self.pose.from_biwi_centre(),
             self.intrinsics,
             match self.sequence {
                 Some(s) => format!("biwi:{s:02}"),
