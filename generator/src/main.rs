@@ -127,9 +127,10 @@ struct SceneArgs {
     /// Head-centre distance range in mm.
     #[arg(long, default_value = "700..1300")]
     distance: Range,
-    /// Image column of the head centre in pixels, A..B (drawn uniformly). Default: anywhere the
-    /// 300 mm crop fits. E.g. --center-u 360..390 --center-v 185..200 frames the head as in
-    /// Biwi's recordings (more of the body in view).
+    /// Image column of the head centre (the head-frame origin, between the eyes) in pixels, A..B
+    /// (drawn uniformly). Default: anywhere the 300 mm crop fits. E.g. --center-u 362..382
+    /// --center-v 158..170 frames the head as in Biwi's recordings (more of the body in view;
+    /// Biwi's own centres lie 42 mm lower on the face, at v ≈ 191).
     #[arg(long, value_name = "A..B", allow_hyphen_values = true)]
     center_u: Option<Range>,
     /// Image row of the head centre in pixels, A..B (0 = top). Default: anywhere the crop fits.
