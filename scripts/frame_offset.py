@@ -5,7 +5,11 @@ real frame's labelled pose and centre with the pitch shifted by delta, and repor
 residual against the real frame over a 55 px disk around the head centre (each synthetic frame's
 median offset removed, so identity depth does not count, and the best image shift
 (36 px up to 12 down, +-12 across) taken, so a centre placed differently is not read as a rotation). The delta with the smallest residual
-is the pitch at which our heads look like the labelled real head.
+is the pitch at which our heads look like the labelled real head, and its image shift is how far
+Biwi's centre lies from our head-frame origin (the eye midpoint), seen in the image: on the
+fixtures, delta 0 and 26-27 px (41-43 mm), the measurement behind core's
+BIWI_CENTRE_IN_HEAD_FRAME. The heads are placed with our origin at Biwi's centre on purpose (the
+raw pose.bin, not the loader's converted label), so the script measures the offset itself.
 
     python3 scripts/frame_offset.py --gen target/release/gen \
         --fixtures ../shared/fixtures/biwi/fanelli_demo --meshes ../shared/meshes/ict-facekit
