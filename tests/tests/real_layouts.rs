@@ -339,6 +339,28 @@ fn pretrain_finetune_eval_on_generated_real_layouts() {
             let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
             assert!(v["truth"]["yaw"].is_f64(), "{v}");
             assert!(v["geodesic_error_deg"].as_f64().unwrap() >= 0.0, "{v}");
+            // The same frame, the same crop centre (Biwi's centre moved to our origin) and so
+            // the same angles as eval's (its predictions.csv rounds to 3 decimals).
+            let frame: u64 = bin.file_name().unwrap().to_string_lossy()[6..11]
+                .parse()
+                .unwrap();
+            let csv = std::fs::read_to_string(tmp.path().join("eval-fx/predictions.csv")).unwrap();
+            let row: Vec<f64> = csv
+                .lines()
+                .skip(1)
+                .map(|l| l.split(',').collect::<Vec<_>>())
+                .find(|c| c[0].parse::<u64>().unwrap() == frame)
+                .unwrap()[5..8]
+                .iter()
+                .map(|x| x.parse().unwrap())
+                .collect();
+            for (name, want) in ["pitch", "yaw", "roll"].iter().zip(row) {
+                let got = v[*name].as_f64().unwrap();
+                assert!(
+                    (got - want).abs() < 2e-3,
+                    "{name}: predict {got}, eval {want}"
+                );
+            }
         }
     }
 }

@@ -245,14 +245,19 @@ fn run(a: Args) -> Result<()> {
     let mut trained = load_trained_with(model, a.backend, engine)?;
     trained.mirror_average = a.mirror_average;
     // A Biwi frame (frame_XXXXX_depth.bin): camera from the depth.cal beside it, ground truth
-    // from its pose.txt / pose.bin, which also gives the head centre when none is passed.
+    // from its pose.txt / pose.bin, which also gives the head centre when none is passed (moved
+    // from Biwi's centre to our head-frame origin, as the Biwi loader's labels are).
     let is_bin = depth_path
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("bin"));
     let (depth, k, truth) = if is_bin {
         let f = headpose_realdata::biwi::open_frame(depth_path, Some(camera.intrinsics()))
             .with_context(|| format!("reading Biwi frame {}", depth_path.display()))?;
-        (f.load_depth()?, f.intrinsics, Some(f.pose))
+        (
+            f.load_depth()?,
+            f.intrinsics,
+            Some(f.pose.from_biwi_centre()),
+        )
     } else {
         (read_depth(depth_path, &camera)?, camera.intrinsics(), None)
     };
