@@ -126,6 +126,15 @@ fn rz(a: f64) -> DMat3 {
     DMat3::from_rotation_z(a)
 }
 
+/// Biwi's head centre in the project's head frame (mm; origin the midpoint of the eyeball
+/// centres, y down, z from the face to the back of the head). Biwi's ground truth puts its centre
+/// lower on the face and deeper than our origin: rendered at the three fixture frames' labelled
+/// poses, ICT heads match the real depth best with the rotation as labelled and the face 26-27 px
+/// (41-43 mm) higher in the image and ~12 mm nearer (`scripts/frame_offset.py`, one subject).
+/// Biwi labels are moved to our origin when read and back when written, so crops of real and
+/// generated frames centre on the same point of the head.
+pub const BIWI_CENTRE_IN_HEAD_FRAME: DVec3 = DVec3::new(0.0, 42.0, 12.0);
+
 /// A rigid head pose: `p_cam = rotation * p_head + center` (mm).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HeadPose {
@@ -162,18 +171,6 @@ impl HeadPose {
             center: self.head_to_camera(p),
         }
     }
-}
-
-/// Biwi's head centre in the project's head frame (mm; origin the midpoint of the eyeball
-/// centres, y down, z from the face to the back of the head). Biwi's ground truth puts its centre
-/// lower on the face and deeper than our origin: rendered at the three fixture frames' labelled
-/// poses, ICT heads match the real depth best with the rotation as labelled and the face 26-27 px
-/// (41-43 mm) higher in the image and ~12 mm nearer (`scripts/frame_offset.py`, one subject).
-/// Biwi labels are moved to our origin when read and back when written, so crops of real and
-/// generated frames centre on the same point of the head.
-pub const BIWI_CENTRE_IN_HEAD_FRAME: DVec3 = DVec3::new(0.0, 42.0, 12.0);
-
-impl HeadPose {
     /// A Biwi ground-truth pose (centre: Biwi's head centre) as a project pose (centre: the
     /// head-frame origin).
     pub fn from_biwi_centre(&self) -> HeadPose {
