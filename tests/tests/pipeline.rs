@@ -203,3 +203,67 @@ fn out_of_range_augmentation_flags_are_refused_by_name() {
     }
     assert!(!out.join("best.bpk").exists());
 }
+
+/// `train --filters/--features/--hidden` trains a network of other widths than the paper's:
+/// model.json records them, a warm restart takes them from --init, a mismatch is refused by
+/// name, and eval runs the network.
+#[test]
+fn a_wider_network_trains_restarts_and_evaluates() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    let (run, warm) = (tmp.path().join("run"), tmp.path().join("warm"));
+    ok(
+        "gen",
+        &[
+            "--count",
+            "48",
+            "--out",
+            s(&data),
+            "--identities",
+            "0..6",
+            "-q",
+        ],
+    );
+    let mut args = vec!["--synthetic", "--data", s(&data), "--out", s(&run)];
+    args.extend([
+        "--epochs",
+        "1",
+        "--quiet",
+        "--filters",
+        "12",
+        "--features",
+        "24",
+    ]);
+    args.extend(["--hidden", "16"]);
+    ok("train", &args);
+    let model = |dir: &Path| -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(dir.join("model.json")).unwrap()).unwrap()
+    };
+    let m = model(&run);
+    assert_eq!(
+        (&m["filters"], &m["features"], &m["hidden"]),
+        (&12.into(), &24.into(), &16.into()),
+        "{m}"
+    );
+    let mut warm_args = vec!["--synthetic", "--data", s(&data), "--init", s(&run)];
+    warm_args.extend(["--out", s(&warm), "--epochs", "1", "--quiet"]);
+    ok("train", &warm_args);
+    assert_eq!(model(&warm)["filters"], 12);
+    let other = tmp.path().join("other");
+    let mut bad = vec!["--synthetic", "--data", s(&data), "--init", s(&run)];
+    bad.extend([
+        "--out",
+        s(&other),
+        "--epochs",
+        "1",
+        "--quiet",
+        "--filters",
+        "13",
+    ]);
+    let err = fails("train", &bad);
+    assert!(err.contains("another network"), "{err}");
+    let err = fails("train", &[&args[..], &["--filters", "0"]].concat());
+    assert!(err.contains("--filters"), "{err}");
+    let table = ok("eval", &["--model", s(&warm), "--data", s(&data)]);
+    assert!(table.contains("pitch"), "{table}");
+}

@@ -741,14 +741,41 @@ mod tests {
 
     #[test]
     fn gradients_match_burn_autodiff() {
-        let cfg = HeadPoseNetConfig::new();
+        // The paper's widths, and widths that are not multiples of the vector length (the
+        // `train --filters/--features/--hidden` networks). Max pooling makes the comparison
+        // exact only without near-ties: where two values of a pool window differ in the last
+        // bit, burn's sums and ours (another order) can pick different maxima and send that
+        // window's gradient elsewhere (seen at 1 seed in 4, a relative difference of 2e-3 in
+        // the layers below it). So each network is checked at three seeds: every seed within
+        // a loose bound, two of the three exactly; a real mistake misses on all of them.
+        let odd = HeadPoseNetConfig::new()
+            .with_filters(13)
+            .with_features(21)
+            .with_hidden(9);
+        for cfg in [HeadPoseNetConfig::new(), odd] {
+            let worst: Vec<f32> = [11, 12, 13]
+                .into_iter()
+                .map(|seed| gradient_difference(&cfg, seed))
+                .collect();
+            let exact = worst.iter().filter(|d| **d < 1e-4).count();
+            assert!(
+                exact >= 2 && worst.iter().all(|d| *d < 1e-2),
+                "{cfg:?}: gradients differ from burn's by {worst:?} at seeds 11, 12, 13 \
+                 (relative to each tensor's largest)"
+            );
+        }
+    }
+
+    /// The largest relative difference between this engine's gradients and burn's, over the
+    /// single and Siamese losses and every instruction set, for a network drawn from `seed`.
+    fn gradient_difference(cfg: &HeadPoseNetConfig, seed: u64) -> f32 {
         let ad = Device::flex().autodiff();
-        ad.seed(11);
+        ad.seed(seed);
         let net = cfg.init(&ad);
         let n = 6;
         let (xa, xb) = (random_inputs(n, &ad), random_inputs(n, &ad));
         let (ta, tb) = (targets(n), targets(n + 3)[3..].to_vec());
-        let t = Trainee::new(Params::from_burn(&net, &cfg).unwrap()).unwrap();
+        let t = Trainee::new(Params::from_burn(&net, cfg).unwrap()).unwrap();
         let ex = |x: &[f32], y: &[[f32; 3]]| -> Vec<(Vec<f32>, [f32; 3])> {
             x.chunks(4096)
                 .map(|c| c.to_vec())
@@ -758,6 +785,7 @@ mod tests {
         let (ea, eb) = (ex(&xa, &ta), ex(&xb, &tb));
         let ra: Vec<Example<'_>> = ea.iter().map(|(x, y)| (&x[..], *y)).collect();
         let rb: Vec<Example<'_>> = eb.iter().map(|(x, y)| (&x[..], *y)).collect();
+        let mut worst = 0.0f32;
         let levels = [SimdLevel::Best, SimdLevel::Avx2, SimdLevel::Scalar];
         for (siamese, level) in [false, true]
             .into_iter()
@@ -767,7 +795,7 @@ mod tests {
             let scale = 1.0 / n as f32;
             let (ours, loss) = t.gradients(&ra, siamese.then_some(&rb[..]), scale);
             let want = burn_grads(
-                &cfg,
+                cfg,
                 &net,
                 &xa,
                 &ta,
@@ -775,18 +803,14 @@ mod tests {
                 scale,
                 &ad,
             );
-            let d = max_rel_diff(&ours, &want);
-            assert!(
-                d < 1e-4,
-                "siamese {siamese}, {level:?}: gradients differ by {d} (relative to each tensor's \
-                 largest)"
-            );
+            worst = worst.max(max_rel_diff(&ours, &want));
             assert!(loss.total > 0.0 && loss.total.is_finite());
             // Every tensor has a non-zero gradient (no layer skipped).
             for g in ours.tensors() {
                 assert!(g.iter().any(|v| *v != 0.0));
             }
         }
+        worst
     }
 
     #[test]

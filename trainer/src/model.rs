@@ -65,6 +65,24 @@ impl HeadPoseNetConfig {
         [c1, p1, c2, p2, c3, p3, c4, c5]
     }
 
+    /// The same weights fit both and mean the same outputs (`exp_tanh` is how tanh is
+    /// computed, not what).
+    pub fn same_network(&self, other: &Self) -> bool {
+        (
+            self.input_size,
+            self.filters,
+            self.features,
+            self.hidden,
+            self.angle_scale_deg,
+        ) == (
+            other.input_size,
+            other.filters,
+            other.features,
+            other.hidden,
+            other.angle_scale_deg,
+        )
+    }
+
     /// Multiply-adds of one forward pass.
     pub fn multiply_adds(&self) -> u64 {
         let s = self.sizes().map(|v| v as u64);

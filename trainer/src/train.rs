@@ -830,27 +830,40 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
     Ok(TrainOutcome { log, info })
 }
 
-/// Start weights for fine-tuning: `init` is a run folder (its best.bpk) or a .bpk file; the
-/// model.json beside it must describe the same network.
-fn load_init(net: HeadPoseNet, model: &HeadPoseNetConfig, init: &Path) -> Result<HeadPoseNet> {
-    let (dir, file) = if init.is_dir() {
+/// `init` as a run folder (its best.bpk) or a .bpk file: the folder holding its model.json,
+/// and the weights file.
+fn init_paths(init: &Path) -> (PathBuf, PathBuf) {
+    if init.is_dir() {
         (init.to_path_buf(), init.join(BEST))
     } else {
         (
             init.parent().map(Path::to_path_buf).unwrap_or_default(),
             init.to_path_buf(),
         )
-    };
-    let cfg_path = dir.join(MODEL_CONFIG);
-    let theirs = HeadPoseNetConfig::load(&cfg_path)
+    }
+}
+
+/// The architecture of the run (or .bpk beside a model.json) that `--init` starts from, so a
+/// warm restart or fine-tune of a non-default network needs no architecture flags.
+pub fn init_model_config(init: &Path) -> Result<HeadPoseNetConfig> {
+    let cfg_path = init_paths(init).0.join(MODEL_CONFIG);
+    HeadPoseNetConfig::load(&cfg_path)
         .map_err(|e| anyhow::anyhow!("{e}"))
-        .with_context(|| format!("reading {} (the model to start from)", cfg_path.display()))?;
-    if theirs.sizes() != model.sizes() || theirs.angle_scale_deg != model.angle_scale_deg {
+        .with_context(|| format!("reading {} (the model to start from)", cfg_path.display()))
+}
+
+/// Start weights for fine-tuning: `init` is a run folder (its best.bpk) or a .bpk file; the
+/// model.json beside it must describe the same network.
+fn load_init(net: HeadPoseNet, model: &HeadPoseNetConfig, init: &Path) -> Result<HeadPoseNet> {
+    let theirs = init_model_config(init)?;
+    if !theirs.same_network(model) {
         bail!(
-            "{} describes another network than this run's: fine-tune with the same model settings",
-            cfg_path.display()
+            "{} describes another network than this run's ({theirs:?} against {model:?}): \
+             fine-tune with the same model settings",
+            init_paths(init).0.join(MODEL_CONFIG).display()
         );
     }
+    let file = init_paths(init).1;
     net.try_load_file(&file)
         .map_err(|e| anyhow::anyhow!("{e}"))
         .with_context(|| format!("loading start weights {}", file.display()))

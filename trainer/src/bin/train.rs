@@ -8,7 +8,9 @@ use clap::Parser;
 use headpose_realdata::biwi::{self, BiwiDataset, validation_split};
 use headpose_train::data::{AugmentConfig, Source};
 use headpose_train::infer::Engine;
-use headpose_train::train::{LossReduction, LrSchedule, TrainOptions, TrainOutcome, train};
+use headpose_train::train::{
+    LossReduction, LrSchedule, TrainOptions, TrainOutcome, init_model_config, train,
+};
 use headpose_train::{BackendKind, HeadPoseNetConfig, TrainConfig};
 
 /// Train the Siamese head-pose CNN of Venturelli et al. (VISAPP 2017) on depth frames.
@@ -61,6 +63,18 @@ struct Args {
     /// Train the single-network baseline (no Siamese loss) on the same data and budget.
     #[arg(long)]
     no_siamese: bool,
+    /// Filters of the four small convolutions (the paper's 30) [default: 30, or the --init
+    /// run's]. A wider network than the paper's: for measuring whether capacity limits it.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u16).range(1..=512))]
+    filters: Option<u16>,
+    /// Filters of the last convolution, the feature vector (the paper's 120) [default: 120, or
+    /// the --init run's].
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u16).range(1..=2048))]
+    features: Option<u16>,
+    /// Units of the hidden fully connected layer (the paper's 84) [default: 84, or the --init
+    /// run's].
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u16).range(1..=2048))]
+    hidden: Option<u16>,
     #[arg(long, default_value_t = 42)]
     seed: u64,
     /// Use at most N frames of each dataset folder (evenly spaced).
@@ -167,8 +181,22 @@ fn run(a: Args) -> Result<()> {
             )?)
             .with_noise_mm(pick("aug-noise", a.aug_noise, d.noise_mm, (0.0, 100.0))?)
     };
+    // The paper's network, or the one --init starts from; then the architecture flags.
+    let mut model = match &a.init {
+        Some(init) => init_model_config(init)?,
+        None => HeadPoseNetConfig::new(),
+    };
+    for (flag, field) in [
+        (a.filters, &mut model.filters),
+        (a.features, &mut model.features),
+        (a.hidden, &mut model.hidden),
+    ] {
+        if let Some(n) = flag {
+            *field = n as usize;
+        }
+    }
     let cfg = TrainConfig::new()
-        .with_model(HeadPoseNetConfig::new())
+        .with_model(model)
         .with_augment(augment)
         .with_epochs(a.epochs)
         .with_batch_size(a.batch_size)
