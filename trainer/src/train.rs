@@ -856,14 +856,14 @@ pub fn init_model_config(init: &Path) -> Result<HeadPoseNetConfig> {
 /// model.json beside it must describe the same network.
 fn load_init(net: HeadPoseNet, model: &HeadPoseNetConfig, init: &Path) -> Result<HeadPoseNet> {
     let theirs = init_model_config(init)?;
+    let (dir, file) = init_paths(init);
     if !theirs.same_network(model) {
         bail!(
             "{} describes another network than this run's ({theirs:?} against {model:?}): \
              fine-tune with the same model settings",
-            init_paths(init).0.join(MODEL_CONFIG).display()
+            dir.join(MODEL_CONFIG).display()
         );
     }
-    let file = init_paths(init).1;
     net.try_load_file(&file)
         .map_err(|e| anyhow::anyhow!("{e}"))
         .with_context(|| format!("loading start weights {}", file.display()))
