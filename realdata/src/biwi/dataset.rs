@@ -93,6 +93,13 @@ impl BiwiFrame {
         self.pose.euler()
     }
 
+    /// The ground-truth pose with its centre moved from Biwi's head centre to the project's
+    /// head-frame origin ([`headpose_core::BIWI_CENTRE_IN_HEAD_FRAME`]): what every consumer of
+    /// a Biwi frame (labels, `predict`) crops at. `pose` keeps Biwi's own.
+    pub fn project_pose(&self) -> HeadPose {
+        self.pose.from_biwi_centre()
+    }
+
     /// The head mask (`true` on the head), if the frame has one; its size is checked.
     pub fn load_mask(&self) -> Result<Option<Vec<bool>>> {
         let Some(p) = &self.mask_path else {
@@ -129,14 +136,13 @@ impl BiwiFrame {
         Ok(img)
     }
 
-    /// The frame as a project label (`file` relative to `root` where possible), its centre
-    /// moved from Biwi's head centre to the project's head-frame origin
-    /// ([`headpose_core::BIWI_CENTRE_IN_HEAD_FRAME`]); `pose` keeps Biwi's own.
+    /// The frame as a project label (`file` relative to `root` where possible), at
+    /// [`BiwiFrame::project_pose`].
     pub fn label(&self, root: &Path) -> FrameLabel {
         headpose_core::FrameLabel::new(
             self.id(),
             crate::relative_file(&self.depth_path, root),
-            &self.pose.from_biwi_centre(),
+            &self.project_pose(),
             self.intrinsics,
             match self.sequence {
                 Some(s) => format!("biwi:{s:02}"),

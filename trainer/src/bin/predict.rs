@@ -253,11 +253,7 @@ fn run(a: Args) -> Result<()> {
     let (depth, k, truth) = if is_bin {
         let f = headpose_realdata::biwi::open_frame(depth_path, Some(camera.intrinsics()))
             .with_context(|| format!("reading Biwi frame {}", depth_path.display()))?;
-        (
-            f.load_depth()?,
-            f.intrinsics,
-            Some(f.pose.from_biwi_centre()),
-        )
+        (f.load_depth()?, f.intrinsics, Some(f.project_pose()))
     } else {
         (read_depth(depth_path, &camera)?, camera.intrinsics(), None)
     };
