@@ -62,6 +62,12 @@ pub struct HeadSource {
     pub identity_scale: f32,
 }
 
+/// Seed of ICT identity `i`'s draw: a person depends only on the identity number, not on the
+/// dataset seed, so identity 7 is the same person in every dataset made from these meshes.
+pub fn person_seed(i: u32) -> u64 {
+    mix(0x1C7_0000 ^ i as u64)
+}
+
 impl HeadSource {
     /// `spec` is `default`, a folder holding the ICT FaceKit, or a mesh file.
     pub fn load(
@@ -89,9 +95,7 @@ impl HeadSource {
             let persons: Vec<Vec<Vec3>> = ids
                 .par_iter()
                 .map(|&i| {
-                    // A person depends only on the identity number, not on the dataset seed, so
-                    // identity 7 is the same person in every dataset made from these meshes.
-                    let mut rng = ChaCha8Rng::seed_from_u64(mix(0x1C7_0000 ^ i as u64));
+                    let mut rng = ChaCha8Rng::seed_from_u64(person_seed(i));
                     model.sample_person(&mut rng, identity_scale)
                 })
                 .collect();

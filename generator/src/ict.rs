@@ -62,13 +62,17 @@ pub struct IctModel {
     /// Original (file) vertex index of each kept vertex, for landmarks such as the nose tip.
     pub source_index: Vec<u32>,
     /// Kept-vertex indices of the surface every sampled person is aligned on (see
-    /// [`IctModel::sample_person`]): every vertex of the skin (face, scalp, neck stub), the
-    /// surface the depth camera and so the network see.
+    /// [`IctModel::sample_person`]): the skin of the narrow face (original vertices 0-6705,
+    /// forehead to chin and cheek to cheek, no ears, scalp, neck or sockets), the part of the
+    /// head a depth camera sees in most frames and a network reads the pose from.
     pub rigid: Vec<u32>,
     /// Kept-vertex indices of the eyeballs: a sampled person's eyeball centroid is put where
     /// the neutral's is, the origin of the head frame (the midpoint between the eyes).
     pub eyes: Vec<u32>,
 }
+
+/// Last original vertex of the ICT "narrow face" area (v 0-6705 / f 0-6559 in the meshes README).
+const NARROW_FACE_LAST_VERTEX: u32 = 6705;
 
 impl IctModel {
     /// Find the FaceKit folder: `dir` itself or `dir/FaceXModel`.
@@ -184,7 +188,8 @@ impl IctModel {
                 reason: "no identityNNN.obj files found".into(),
             });
         }
-        let rigid = vertices_of(&neutral, Material::Skin);
+        let mut rigid = vertices_of(&neutral, Material::Skin);
+        rigid.retain(|&i| kept_src[i as usize] <= NARROW_FACE_LAST_VERTEX);
         let eyes = vertices_of(&neutral, Material::Eye);
         if rigid.len() < 3 {
             return Err(IctError::Bad {
@@ -209,15 +214,17 @@ impl IctModel {
     }
 
     /// A new person: `N + sum_i w_i (I_i - N)`, `w_i ~ N(0, scale^2)` clamped to +-3, then rotated
-    /// so that its skin best fits the neutral's (least squares) and moved so that its eyeball
-    /// centroid lies where the neutral's does (the head-frame origin). The identity modes of
-    /// the PCA model carry small rigid rotations: over persons 1000-1029 a fit of the
-    /// `idx_to_rigid_verts` set (skull, forehead, nose bridge) had a pitch std of 2.75 degrees,
-    /// and a network trained without alignment erred in pitch by 0.61 degrees per degree of it
-    /// (per-person bias correlation 0.66). Aligned on that set, the per-person bias still
-    /// followed the rotation left on the whole skin (std 0.96 degrees, correlation 0.75-0.78),
-    /// so the fit uses the whole skin: the surface the network sees. Aligned, the head frame and
-    /// so the pose label mean the same thing for every person.
+    /// so that its narrow face best fits the neutral's (least squares) and moved so that its
+    /// eyeball centroid lies where the neutral's does (the head-frame origin). Aligned, the head
+    /// frame and so the pose label mean the same thing for every person. Why the narrow face:
+    /// the identity modes of the PCA model carry small rigid rotations (over persons 1000-1029
+    /// a fit of the `idx_to_rigid_verts` set had a pitch std of 2.75 degrees), and a network
+    /// trained on any one alignment reads a new face's pitch with a per-person bias. Aligned on
+    /// the whole skin (face, scalp, neck stub, sockets), that bias followed the rotation which
+    /// fitting only the narrow face would add, with slope -1.0 and correlation 0.5-0.77 over
+    /// 60 unseen persons: the network reads the face, not the skull. Aligned on the narrow face,
+    /// the same data and training gave a mean |per-person pitch bias| of 0.85-1.22 degrees
+    /// instead of 1.47-1.52 at Biwi-like poses (trainer/README.md, session 20).
     pub fn sample_person<R: Rng>(&self, rng: &mut R, scale: f32) -> Vec<Vec3> {
         let w: Vec<f32> = (0..self.identities.len())
             .map(|_| {

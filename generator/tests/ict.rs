@@ -101,7 +101,9 @@ fn people_and_expressions_differ_and_obey_the_arkit_rule() {
 #[test]
 fn sampled_people_share_the_neutral_head_frame() {
     let Some(m) = model() else { return };
-    assert!(m.rigid.len() > 1000, "{} rigid vertices", m.rigid.len());
+    // The head frame is fitted on the narrow face: all 6,706 of its vertices, nothing else.
+    assert_eq!(m.rigid.len(), 6706, "{} rigid vertices", m.rigid.len());
+    assert!(m.rigid.iter().all(|&i| m.source_index[i as usize] <= 6705));
     let centroid = |v: &[glam::Vec3], idx: &[u32]| {
         idx.iter().map(|&i| v[i as usize]).sum::<glam::Vec3>() / idx.len() as f32
     };
