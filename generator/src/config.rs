@@ -42,6 +42,39 @@ pub struct GenConfig {
     /// renderer it was started with. Folders written before this field was recorded read as `cpu`.
     #[serde(default)]
     pub renderer: Renderer,
+    /// How each ICT person's head frame, and so its pose labels, is fitted. Recorded so that a
+    /// folder begun by a generator that fitted persons differently is not extended with labels
+    /// that mean something else; folders written before this field read as `whole-skin`.
+    #[serde(default = "HeadFrameFit::before_recorded")]
+    pub head_frame: HeadFrameFit,
+}
+
+/// The surface every sampled ICT person is rotated onto the neutral's by (see
+/// [`crate::ict::IctModel::sample_person`]). Meshes other than the ICT model are not refitted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum HeadFrameFit {
+    /// The narrow face (ICT vertices 0-6705), since session 20: what `gen` writes.
+    #[default]
+    NarrowFace,
+    /// The whole skin (face, scalp, neck stub, sockets): folders from before session 20,
+    /// readable but never resumed by today's `gen`.
+    WholeSkin,
+}
+
+impl HeadFrameFit {
+    fn before_recorded() -> HeadFrameFit {
+        HeadFrameFit::WholeSkin
+    }
+}
+
+impl std::fmt::Display for HeadFrameFit {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            HeadFrameFit::NarrowFace => "narrow face",
+            HeadFrameFit::WholeSkin => "whole skin",
+        })
+    }
 }
 
 /// The renderer recorded in `config.json` (`gen --renderer`).

@@ -7,7 +7,7 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 use headgen::background::Look;
 use headgen::bench::{Measurement, Stage, measure_cpu};
-use headgen::config::{GenConfig, Renderer};
+use headgen::config::{GenConfig, HeadFrameFit, Renderer};
 use headgen::head::{ExpressionSampling, HeadSource};
 use headgen::layout::{self, Layout};
 use headgen::sample::{Placement, PoseDistribution, Range};
@@ -342,6 +342,7 @@ fn build_config(
         scene: scene_params,
         look,
         renderer: Renderer::Cpu,
+        head_frame: HeadFrameFit::default(),
     };
     Ok((cfg, source))
 }

@@ -20,7 +20,7 @@ use headpose_core::dataset::{CONFIG_FILE, shard_labels_file};
 use headpose_core::depth::PngSpeed;
 use rayon::prelude::*;
 
-use crate::config::GenConfig;
+use crate::config::{GenConfig, HeadFrameFit};
 use crate::frame::{Frame, Renderer, render_frame};
 use crate::head::HeadSource;
 
@@ -40,6 +40,15 @@ pub enum WriteError {
          use a new folder, or the same settings to resume"
     )]
     ConfigMismatch(PathBuf),
+    #[error(
+        "{path} holds a dataset whose persons' head frames were fitted on the {old}, and this gen \
+         fits them on the {new}: the labels would mean two things. Use a new folder"
+    )]
+    HeadFrameMismatch {
+        path: PathBuf,
+        old: HeadFrameFit,
+        new: HeadFrameFit,
+    },
     #[error("{path}: {reason}")]
     Corrupt { path: PathBuf, reason: String },
     #[error("invalid shard {0}: expected I/N with 0 <= I < N")]
@@ -221,6 +230,13 @@ fn write_config(cfg: &GenConfig, out: &Path) -> Result<(), WriteError> {
             path: path.clone(),
             reason: format!("unreadable generator config ({e}); remove it or use a new folder"),
         })?;
+        if old.head_frame != cfg.head_frame {
+            return Err(WriteError::HeadFrameMismatch {
+                path: out.to_path_buf(),
+                old: old.head_frame,
+                new: cfg.head_frame,
+            });
+        }
         if !old.compatible(cfg) {
             return Err(WriteError::ConfigMismatch(out.to_path_buf()));
         }

@@ -352,3 +352,22 @@ fn ict_facekit_heads_render_when_shared_meshes_exist() {
         assert!(ds.load_depth(l).unwrap().valid_count() > 5000);
     }
 }
+
+#[test]
+fn folders_of_another_head_frame_fit_are_not_resumed() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path().join("old");
+    ok("gen", &["--count", "2", "--out", s(&d), "-q", "--clean"]);
+    let path = d.join("config.json");
+    let mut cfg: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    assert_eq!(cfg["head_frame"], "narrow-face");
+    // A folder from before the field was recorded: persons fitted on the whole skin.
+    cfg.as_object_mut().unwrap().remove("head_frame");
+    std::fs::write(&path, serde_json::to_string_pretty(&cfg).unwrap()).unwrap();
+    let err = fails("gen", &["--count", "4", "--out", s(&d), "-q", "--clean"]);
+    assert!(
+        err.contains("fitted on the whole skin") && err.contains("narrow face"),
+        "{err}"
+    );
+}
