@@ -102,6 +102,9 @@ fn gen_train_eval_predict() {
     let report: serde_json::Value =
         serde_json::from_slice(&std::fs::read(eval_out.join("report.json")).unwrap()).unwrap();
     assert!(report.to_string().contains("geodesic"), "{report}");
+    // The test frames hold four persons: each one's constant share of the error is reported.
+    assert_eq!(report["per_person"]["persons"], 4, "{report}");
+    assert!(table.contains("per person (4 persons)"), "{table}");
 
     let ds = Dataset::open(&test_data).unwrap();
     let l = &ds.labels[0];

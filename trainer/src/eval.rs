@@ -11,7 +11,7 @@ use headpose_core::{Convention, EulerDeg};
 use serde::{Deserialize, Serialize};
 
 use crate::backend::BackendKind;
-use crate::data::CropStore;
+use crate::data::{CropStore, FrameMeta};
 use crate::infer::{Engine, FastNet};
 use crate::model::{HeadPoseNet, HeadPoseNetConfig};
 use crate::plot::{Panel, Series, save_panels};
@@ -248,6 +248,77 @@ pub fn metrics(pred: &[[f64; 3]], truth: &[[f64; 3]]) -> Metrics {
     }
 }
 
+/// One value per angle, degrees.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PerAngle {
+    pub pitch: f64,
+    pub roll: f64,
+    pub yaw: f64,
+}
+
+/// How much of the error is each person's own constant offset. A network that reads a new
+/// face's "pose 0" wrongly errs by the same amount on every frame of that person; this is what
+/// showed that the head frame fitted on the whole skin could not be read from a frame
+/// (trainer/README.md, session 20).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PerPerson {
+    /// Persons (dataset folder and identity) among the frames.
+    pub persons: usize,
+    /// Mean signed error over all frames.
+    pub mean_signed_error: PerAngle,
+    /// Mean over persons of |that person's mean signed error|.
+    pub mean_abs_bias: PerAngle,
+    /// MAE after taking each person's mean signed error away from its frames.
+    pub mae_without_bias: PerAngle,
+}
+
+/// [`PerPerson`] of predictions `pred` against `truth` (pitch, yaw, roll per frame); `None`
+/// with fewer than two persons.
+pub fn per_person(meta: &[FrameMeta], pred: &[[f64; 3]], truth: &[[f64; 3]]) -> Option<PerPerson> {
+    use std::collections::BTreeMap;
+    let mut by: BTreeMap<(u16, u32), ([f64; 3], usize)> = BTreeMap::new();
+    for ((m, p), t) in meta.iter().zip(pred).zip(truth) {
+        let e = by.entry((m.dataset, m.identity)).or_insert(([0.0; 3], 0));
+        for k in 0..3 {
+            e.0[k] += p[k] - t[k];
+        }
+        e.1 += 1;
+    }
+    if by.len() < 2 {
+        return None;
+    }
+    let bias: BTreeMap<(u16, u32), [f64; 3]> = by
+        .iter()
+        .map(|(key, (sum, n))| (*key, sum.map(|v| v / *n as f64)))
+        .collect();
+    let (mut signed, mut without) = ([0.0; 3], [0.0; 3]);
+    for ((m, p), t) in meta.iter().zip(pred).zip(truth) {
+        let b = bias[&(m.dataset, m.identity)];
+        for k in 0..3 {
+            signed[k] += p[k] - t[k];
+            without[k] += (p[k] - t[k] - b[k]).abs();
+        }
+    }
+    let frames = meta.len().min(pred.len()) as f64;
+    let mut abs_bias = [0.0; 3];
+    for b in bias.values() {
+        for k in 0..3 {
+            abs_bias[k] += b[k].abs() / bias.len() as f64;
+        }
+    }
+    let angles = |v: [f64; 3]| PerAngle {
+        pitch: v[0],
+        yaw: v[1],
+        roll: v[2],
+    };
+    Some(PerPerson {
+        persons: bias.len(),
+        mean_signed_error: angles(signed.map(|v| v / frames)),
+        mean_abs_bias: angles(abs_bias),
+        mae_without_bias: angles(without.map(|v| v / frames)),
+    })
+}
+
 /// `eval`'s JSON report.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Report {
@@ -261,6 +332,9 @@ pub struct Report {
     /// Whether predictions were averaged with those of the mirrored inputs.
     #[serde(default)]
     pub mirror_average: bool,
+    /// Each person's constant share of the error, where the frames hold two or more persons.
+    #[serde(default)]
+    pub per_person: Option<PerPerson>,
 }
 
 /// Evaluate a trained network on every frame of `store`.
@@ -317,6 +391,7 @@ pub fn evaluate(
             mean_pose_baseline: baseline,
             frames_per_sec: fps,
             mirror_average: t.mirror_average,
+            per_person: per_person(&store.meta, &pred, &truth),
         },
         pred,
     ))
@@ -439,5 +514,42 @@ mod tests {
         assert_eq!(m.share_under_5, 0.5);
         assert_eq!(m.share_under_10, 1.0);
         assert!(table(&[("ours".into(), &m)]).contains("0.50 ± 0.50"));
+    }
+
+    #[test]
+    fn per_person_bias_separates_constant_offsets_from_frame_noise() {
+        let meta = |dataset: u16, identity: u32| FrameMeta {
+            dataset,
+            id: 0,
+            identity,
+            angles: [0.0; 3],
+            center_offset_mm: 0.0,
+        };
+        // Person 1 errs +1 in pitch, person 2 -1, each +-0.5 from frame to frame; yaw has no
+        // bias; the same identity number in another folder is another person.
+        let m = vec![
+            meta(0, 1),
+            meta(0, 1),
+            meta(0, 2),
+            meta(0, 2),
+            meta(1, 1),
+            meta(1, 1),
+        ];
+        let truth = vec![[10.0, 20.0, 0.0]; 6];
+        let pred: Vec<[f64; 3]> = [1.5, 0.5, -0.5, -1.5, 3.5, 2.5]
+            .iter()
+            .zip([1.0, -1.0, 1.0, -1.0, 1.0, -1.0])
+            .map(|(dp, dy)| [10.0 + dp, 20.0 + dy, 0.0])
+            .collect();
+        let p = per_person(&m, &pred, &truth).unwrap();
+        assert_eq!(p.persons, 3);
+        assert!(
+            (p.mean_abs_bias.pitch - (1.0 + 1.0 + 3.0) / 3.0).abs() < 1e-12,
+            "{p:?}"
+        );
+        assert!((p.mae_without_bias.pitch - 0.5).abs() < 1e-12, "{p:?}");
+        assert!((p.mean_signed_error.pitch - 1.0).abs() < 1e-12, "{p:?}");
+        assert!(p.mean_abs_bias.yaw.abs() < 1e-12 && (p.mae_without_bias.yaw - 1.0).abs() < 1e-12);
+        assert!(per_person(&m[..2], &pred[..2], &truth[..2]).is_none());
     }
 }

@@ -177,6 +177,21 @@ fn run(a: Args) -> Result<()> {
         100.0 * m.share_under_10,
         100.0 * m.share_under_15
     );
+    if let Some(b) = &report.per_person {
+        println!(
+            "per person ({} persons): mean |bias| pitch {:.2} roll {:.2} yaw {:.2}; MAE without it {:.2} / {:.2} / {:.2}; mean signed error {:+.2} / {:+.2} / {:+.2} degrees",
+            b.persons,
+            b.mean_abs_bias.pitch,
+            b.mean_abs_bias.roll,
+            b.mean_abs_bias.yaw,
+            b.mae_without_bias.pitch,
+            b.mae_without_bias.roll,
+            b.mae_without_bias.yaw,
+            b.mean_signed_error.pitch,
+            b.mean_signed_error.roll,
+            b.mean_signed_error.yaw
+        );
+    }
     println!(
         "report {}, plots errors_per_frame.png and errors_vs_angle.png, predictions.csv in {}",
         path.display(),
