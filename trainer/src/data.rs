@@ -201,7 +201,7 @@ impl Source {
                 Opened {
                     labels: ds.labels.clone(),
                     skipped: Vec::new(),
-                    notes: Vec::new(),
+                    notes: head_frame_note(&ds).into_iter().collect(),
                     reader: Reader::Generated(ds),
                 }
             }
@@ -244,6 +244,19 @@ impl From<PathBuf> for Source {
     fn from(p: PathBuf) -> Source {
         Source::Generated(p)
     }
+}
+
+/// A note for ICT datasets written before `gen` recorded its head-frame fit (session 20): their
+/// persons were fitted on the whole skin, so their labels differ from today's folders' by a
+/// degree or two per person, and the two should not be mixed in one training set.
+fn head_frame_note(ds: &Dataset) -> Option<String> {
+    let cfg = ds.config.as_ref()?;
+    let ict = ds.labels.iter().any(|l| l.mesh.starts_with("ict:"));
+    (ict && cfg.get("head_frame").is_none()).then(|| {
+        "ICT persons fitted on the whole skin (a gen from before session 20); today's gen fits \
+         the narrow face, so the two kinds of folder label the same head pose differently"
+            .to_string()
+    })
 }
 
 /// Reads the depth of a source's frames.
@@ -664,6 +677,24 @@ impl PairSampler {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn ict_folders_from_before_the_head_frame_was_recorded_get_a_note() {
+        let dir = tempfile::tempdir().unwrap();
+        let spec = crate::synth::SynthSpec {
+            frames: 2,
+            ..Default::default()
+        };
+        crate::synth::write_dataset(dir.path(), &spec).unwrap();
+        let mut ds = Dataset::open(dir.path()).unwrap();
+        assert_eq!(head_frame_note(&ds), None, "no config.json");
+        ds.config = Some(serde_json::json!({ "meshes": "meshes/ict-facekit" }));
+        assert_eq!(head_frame_note(&ds), None, "not ICT persons");
+        ds.labels[0].mesh = "ict:3".into();
+        assert!(head_frame_note(&ds).unwrap().contains("whole skin"));
+        ds.config = Some(serde_json::json!({ "meshes": "m", "head_frame": "narrow-face" }));
+        assert_eq!(head_frame_note(&ds), None, "recorded");
+    }
     use proptest::prelude::*;
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
