@@ -28,6 +28,36 @@ pub fn frame_file(id: u64) -> String {
     format!("depth/{:06}/{:09}.png", id / 1000, id)
 }
 
+/// How `gen` fitted each ICT person's head frame, and so what its pose labels mean (the
+/// `head_frame` of `config.json`; see the generator's `IctModel::sample_person`). Meshes other
+/// than the ICT model are not refitted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum HeadFrameFit {
+    /// The narrow face (ICT vertices 0-6705), since session 20: what `gen` writes.
+    #[default]
+    NarrowFace,
+    /// The whole skin (face, scalp, neck stub, sockets): folders from before session 20, whose
+    /// `config.json` has no `head_frame`.
+    WholeSkin,
+}
+
+impl HeadFrameFit {
+    /// What a `config.json` without the field means.
+    pub fn before_recorded() -> HeadFrameFit {
+        HeadFrameFit::WholeSkin
+    }
+}
+
+impl std::fmt::Display for HeadFrameFit {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            HeadFrameFit::NarrowFace => "narrow face",
+            HeadFrameFit::WholeSkin => "whole skin",
+        })
+    }
+}
+
 /// A dataset folder with its labels, sorted by frame id.
 #[derive(Debug, Clone)]
 pub struct Dataset {
@@ -89,6 +119,20 @@ impl Dataset {
 
     pub fn len(&self) -> usize {
         self.labels.len()
+    }
+
+    /// The head-frame fit of a folder of ICT persons (`None` without a config or ICT frames);
+    /// an unreadable `head_frame` reads as unrecorded.
+    pub fn head_frame_fit(&self) -> Option<HeadFrameFit> {
+        let cfg = self.config.as_ref()?;
+        if !self.labels.iter().any(|l| l.mesh.starts_with("ict:")) {
+            return None;
+        }
+        Some(
+            cfg.get("head_frame")
+                .and_then(|v| serde_json::from_value(v.clone()).ok())
+                .unwrap_or_else(HeadFrameFit::before_recorded),
+        )
     }
 
     pub fn is_empty(&self) -> bool {

@@ -1,6 +1,7 @@
 //! The generator configuration: everything that decides a dataset's content, written as
 //! `config.json` beside it and checked when a run resumes into the same folder.
 
+pub use headpose_core::dataset::HeadFrameFit;
 use headpose_core::{CameraPreset, Intrinsics};
 use serde::{Deserialize, Serialize};
 
@@ -47,34 +48,6 @@ pub struct GenConfig {
     /// that mean something else; folders written before this field read as `whole-skin`.
     #[serde(default = "HeadFrameFit::before_recorded")]
     pub head_frame: HeadFrameFit,
-}
-
-/// The surface every sampled ICT person is rotated onto the neutral's by (see
-/// [`crate::ict::IctModel::sample_person`]). Meshes other than the ICT model are not refitted.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum HeadFrameFit {
-    /// The narrow face (ICT vertices 0-6705), since session 20: what `gen` writes.
-    #[default]
-    NarrowFace,
-    /// The whole skin (face, scalp, neck stub, sockets): folders from before session 20,
-    /// readable but never resumed by today's `gen`.
-    WholeSkin,
-}
-
-impl HeadFrameFit {
-    fn before_recorded() -> HeadFrameFit {
-        HeadFrameFit::WholeSkin
-    }
-}
-
-impl std::fmt::Display for HeadFrameFit {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            HeadFrameFit::NarrowFace => "narrow face",
-            HeadFrameFit::WholeSkin => "whole skin",
-        })
-    }
 }
 
 /// The renderer recorded in `config.json` (`gen --renderer`).

@@ -250,12 +250,13 @@ impl From<PathBuf> for Source {
 /// persons were fitted on the whole skin, so their labels differ from today's folders' by a
 /// degree or two per person, and the two should not be mixed in one training set.
 fn head_frame_note(ds: &Dataset) -> Option<String> {
-    let cfg = ds.config.as_ref()?;
-    let ict = ds.labels.iter().any(|l| l.mesh.starts_with("ict:"));
-    (ict && cfg.get("head_frame").is_none()).then(|| {
-        "ICT persons fitted on the whole skin (a gen from before session 20); today's gen fits \
-         the narrow face, so the two kinds of folder label the same head pose differently"
-            .to_string()
+    let fit = ds.head_frame_fit()?;
+    let today = headpose_core::dataset::HeadFrameFit::default();
+    (fit != today).then(|| {
+        format!(
+            "ICT persons fitted on the {fit} (a gen from before session 20); today's gen fits \
+             the {today}, so the two kinds of folder label the same head pose differently"
+        )
     })
 }
 

@@ -291,15 +291,15 @@ pub fn per_person(meta: &[FrameMeta], pred: &[[f64; 3]], truth: &[[f64; 3]]) -> 
         .iter()
         .map(|(key, (sum, n))| (*key, sum.map(|v| v / *n as f64)))
         .collect();
-    let (mut signed, mut without) = ([0.0; 3], [0.0; 3]);
+    let mut without = [0.0; 3];
     for ((m, p), t) in meta.iter().zip(pred).zip(truth) {
         let b = bias[&(m.dataset, m.identity)];
         for k in 0..3 {
-            signed[k] += p[k] - t[k];
             without[k] += (p[k] - t[k] - b[k]).abs();
         }
     }
-    let frames = meta.len().min(pred.len()) as f64;
+    let frames = by.values().map(|(_, n)| n).sum::<usize>() as f64;
+    let signed: [f64; 3] = std::array::from_fn(|k| by.values().map(|(sum, _)| sum[k]).sum());
     let mut abs_bias = [0.0; 3];
     for b in bias.values() {
         for k in 0..3 {
