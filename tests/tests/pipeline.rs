@@ -105,6 +105,15 @@ fn gen_train_eval_predict() {
     // The test frames hold four persons: each one's constant share of the error is reported.
     assert_eq!(report["per_person"]["persons"], 4, "{report}");
     assert!(table.contains("per person (4 persons)"), "{table}");
+    // Every frame falls in one band of |yaw|.
+    let bands = report["by_yaw"].as_array().expect("by_yaw");
+    let in_bands: u64 = bands.iter().map(|b| b["frames"].as_u64().unwrap()).sum();
+    assert_eq!(
+        Some(in_bands),
+        report["metrics"]["frames"].as_u64(),
+        "{report}"
+    );
+    assert!(table.contains("by |yaw|"), "{table}");
 
     let ds = Dataset::open(&test_data).unwrap();
     let l = &ds.labels[0];

@@ -319,6 +319,56 @@ pub fn per_person(meta: &[FrameMeta], pred: &[[f64; 3]], truth: &[[f64; 3]]) -> 
     })
 }
 
+/// The errors of the frames whose |true yaw| lies in one band. With the project's Euler
+/// convention (`Rx(pitch) Ry(yaw) Rz(roll)`) the pitch and roll axes line up as |yaw| nears 90,
+/// so the same rotation error reads as ever larger pitch and roll errors, in opposite
+/// directions: a set with many profile views scores worse per angle while its geodesic error
+/// stays flat (trainer/README.md, session 20). The bands show which of the two a set has.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct YawBand {
+    /// |yaw| from `lo_deg` (inclusive) to `hi_deg` (exclusive), degrees.
+    pub lo_deg: f64,
+    pub hi_deg: f64,
+    pub frames: usize,
+    /// MAE per angle, degrees.
+    pub mae: PerAngle,
+    /// Mean geodesic error, degrees.
+    pub geodesic: f64,
+}
+
+/// Band edges of [`yaw_bands`], degrees of |yaw|.
+pub const YAW_BAND_EDGES: [f64; 4] = [0.0, 30.0, 60.0, 180.0];
+
+/// [`YawBand`]s of predictions `pred` against `truth` (pitch, yaw, roll per frame), empty bands
+/// left out.
+pub fn yaw_bands(pred: &[[f64; 3]], truth: &[[f64; 3]]) -> Vec<YawBand> {
+    YAW_BAND_EDGES
+        .windows(2)
+        .filter_map(|e| {
+            let (p, t): (Vec<[f64; 3]>, Vec<[f64; 3]>) = pred
+                .iter()
+                .zip(truth)
+                .filter(|(_, t)| (e[0]..e[1]).contains(&t[1].abs()))
+                .map(|(p, t)| (*p, *t))
+                .unzip();
+            (!t.is_empty()).then(|| {
+                let m = metrics(&p, &t);
+                YawBand {
+                    lo_deg: e[0],
+                    hi_deg: e[1],
+                    frames: m.frames,
+                    mae: PerAngle {
+                        pitch: m.pitch.mean,
+                        roll: m.roll.mean,
+                        yaw: m.yaw.mean,
+                    },
+                    geodesic: m.geodesic.mean,
+                }
+            })
+        })
+        .collect()
+}
+
 /// `eval`'s JSON report.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Report {
@@ -335,6 +385,9 @@ pub struct Report {
     /// Each person's constant share of the error, where the frames hold two or more persons.
     #[serde(default)]
     pub per_person: Option<PerPerson>,
+    /// The errors by band of |true yaw| (0-30, 30-60, 60+ degrees).
+    #[serde(default)]
+    pub by_yaw: Vec<YawBand>,
 }
 
 /// Evaluate a trained network on every frame of `store`.
@@ -392,6 +445,7 @@ pub fn evaluate(
             frames_per_sec: fps,
             mirror_average: t.mirror_average,
             per_person: per_person(&store.meta, &pred, &truth),
+            by_yaw: yaw_bands(&pred, &truth),
         },
         pred,
     ))
@@ -551,5 +605,32 @@ mod tests {
         assert!((p.mean_signed_error.pitch - 1.0).abs() < 1e-12, "{p:?}");
         assert!(p.mean_abs_bias.yaw.abs() < 1e-12 && (p.mae_without_bias.yaw - 1.0).abs() < 1e-12);
         assert!(per_person(&m[..2], &pred[..2], &truth[..2]).is_none());
+    }
+
+    #[test]
+    fn yaw_bands_split_by_absolute_yaw() {
+        // One frame per band edge case: |yaw| 10 and -20 in the first band, -30 in the second,
+        // 75 in the third; the last two err by 2 degrees of pitch, the first two by nothing.
+        let truth = vec![
+            [0.0, 10.0, 0.0],
+            [5.0, -20.0, 0.0],
+            [0.0, -30.0, 0.0],
+            [0.0, 75.0, 0.0],
+        ];
+        let mut pred = truth.clone();
+        pred[2][0] += 2.0;
+        pred[3][0] += 2.0;
+        let b = yaw_bands(&pred, &truth);
+        assert_eq!(b.len(), 3, "{b:?}");
+        assert_eq!(
+            b.iter().map(|b| b.frames).collect::<Vec<_>>(),
+            vec![2, 1, 1]
+        );
+        assert_eq!(b[0].mae.pitch, 0.0);
+        assert!((b[1].mae.pitch - 2.0).abs() < 1e-12 && (b[2].mae.pitch - 2.0).abs() < 1e-12);
+        assert!((b[2].geodesic - 2.0).abs() < 1e-9, "{b:?}");
+        assert_eq!((b[2].lo_deg, b[2].hi_deg), (60.0, 180.0));
+        // Empty bands are left out.
+        assert_eq!(yaw_bands(&pred[..2], &truth[..2]).len(), 1);
     }
 }

@@ -192,6 +192,27 @@ fn run(a: Args) -> Result<()> {
             b.mean_signed_error.yaw
         );
     }
+    if !report.by_yaw.is_empty() {
+        let bands: Vec<String> = report
+            .by_yaw
+            .iter()
+            .map(|b| {
+                let hi = if b.hi_deg >= 180.0 {
+                    "+".to_string()
+                } else {
+                    format!("-{}", b.hi_deg)
+                };
+                format!(
+                    "{}{hi} ({} frames) {:.2} / {:.2} / {:.2}, geodesic {:.2}",
+                    b.lo_deg, b.frames, b.mae.pitch, b.mae.roll, b.mae.yaw, b.geodesic
+                )
+            })
+            .collect();
+        println!(
+            "by |yaw|, pitch / roll / yaw MAE: {} degrees",
+            bands.join("; ")
+        );
+    }
     println!(
         "report {}, plots errors_per_frame.png and errors_vs_angle.png, predictions.csv in {}",
         path.display(),
