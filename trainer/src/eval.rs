@@ -340,30 +340,27 @@ pub struct YawBand {
 pub const YAW_BAND_EDGES: [f64; 4] = [0.0, 30.0, 60.0, 180.0];
 
 /// [`YawBand`]s of predictions `pred` against `truth` (pitch, yaw, roll per frame), empty bands
-/// left out.
+/// left out. The per-frame errors are computed once, then averaged per band.
 pub fn yaw_bands(pred: &[[f64; 3]], truth: &[[f64; 3]]) -> Vec<YawBand> {
+    let (abs, geo) = frame_errors(pred, truth);
     YAW_BAND_EDGES
         .windows(2)
         .filter_map(|e| {
-            let (p, t): (Vec<[f64; 3]>, Vec<[f64; 3]>) = pred
-                .iter()
-                .zip(truth)
-                .filter(|(_, t)| (e[0]..e[1]).contains(&t[1].abs()))
-                .map(|(p, t)| (*p, *t))
-                .unzip();
-            (!t.is_empty()).then(|| {
-                let m = metrics(&p, &t);
-                YawBand {
-                    lo_deg: e[0],
-                    hi_deg: e[1],
-                    frames: m.frames,
-                    mae: PerAngle {
-                        pitch: m.pitch.mean,
-                        roll: m.roll.mean,
-                        yaw: m.yaw.mean,
-                    },
-                    geodesic: m.geodesic.mean,
-                }
+            let idx: Vec<usize> = (0..truth.len())
+                .filter(|&i| (e[0]..e[1]).contains(&truth[i][1].abs()))
+                .collect();
+            let n = idx.len() as f64;
+            let mean = |v: &dyn Fn(usize) -> f64| idx.iter().map(|&i| v(i)).sum::<f64>() / n;
+            (!idx.is_empty()).then(|| YawBand {
+                lo_deg: e[0],
+                hi_deg: e[1],
+                frames: idx.len(),
+                mae: PerAngle {
+                    pitch: mean(&|i| abs[i][0]),
+                    yaw: mean(&|i| abs[i][1]),
+                    roll: mean(&|i| abs[i][2]),
+                },
+                geodesic: mean(&|i| geo[i]),
             })
         })
         .collect()
