@@ -197,6 +197,24 @@ pub fn from_rows(r: &[[f64; 3]; 3]) -> DMat3 {
     DMat3::from_cols_array_2d(r).transpose()
 }
 
+/// Rotation vector (axis times angle, degrees) of a rotation matrix: a parametrisation with no
+/// gimbal lock below 180 degrees, whose components near the identity are the project's
+/// (pitch, yaw, roll) ([`Convention::PROJECT`] rotates about x, y, z). Mirroring the image maps
+/// it as it maps those angles, `(x, -y, -z)`.
+pub fn rotation_vector_deg(m: &DMat3) -> DVec3 {
+    let q = glam::DQuat::from_mat3(m).normalize();
+    // q and -q are the same rotation; w >= 0 is the one whose angle is at most 180 degrees.
+    let q = if q.w < 0.0 { -q } else { q };
+    q.to_scaled_axis() * 180.0 / std::f64::consts::PI
+}
+
+/// The rotation of a rotation vector in degrees (the inverse of [`rotation_vector_deg`]).
+pub fn from_rotation_vector_deg(v: DVec3) -> DMat3 {
+    DMat3::from_quat(glam::DQuat::from_scaled_axis(
+        v * std::f64::consts::PI / 180.0,
+    ))
+}
+
 /// Geodesic distance between two rotations, degrees: the angle of `a^T b`.
 pub fn geodesic_deg(a: &DMat3, b: &DMat3) -> f64 {
     // atan2 of sine and cosine stays accurate near 0, where acos of the trace loses half the digits.
@@ -306,6 +324,18 @@ mod tests {
         );
     }
 
+    #[test]
+    fn rotation_vector_of_one_angle_is_that_angle() {
+        for (e, want) in [
+            (EulerDeg::new(20.0, 0.0, 0.0), DVec3::new(20.0, 0.0, 0.0)),
+            (EulerDeg::new(0.0, -70.0, 0.0), DVec3::new(0.0, -70.0, 0.0)),
+            (EulerDeg::new(0.0, 0.0, 45.0), DVec3::new(0.0, 0.0, 45.0)),
+        ] {
+            let v = rotation_vector_deg(&Convention::PROJECT.to_matrix(e));
+            assert!((v - want).length() < 1e-9, "{e:?}: {v}");
+        }
+    }
+
     proptest! {
         /// Biwi's centre and ours are the same rigid point of the head in every pose: the
         /// conversion round-trips, keeps the rotation, and moves the centre by the offset's length.
@@ -321,6 +351,19 @@ mod tests {
             prop_assert!((moved - BIWI_CENTRE_IN_HEAD_FRAME.length()).abs() < 1e-9);
             prop_assert!((biwi.center - ours.head_to_camera(BIWI_CENTRE_IN_HEAD_FRAME)).length() < 1e-9);
             prop_assert!((biwi.from_biwi_centre().center - ours.center).length() < 1e-9);
+        }
+
+        #[test]
+        fn rotation_vector_round_trips_and_mirrors_like_the_angles(
+            p in -89.0f64..89.0, y in -89.0f64..89.0, r in -90.0f64..90.0,
+        ) {
+            let e = EulerDeg::new(p, y, r);
+            let m = Convention::PROJECT.to_matrix(e);
+            let v = rotation_vector_deg(&m);
+            prop_assert!(v.length() < 180.0);
+            prop_assert!(geodesic_deg(&m, &from_rotation_vector_deg(v)) < 1e-9);
+            let mv = rotation_vector_deg(&Convention::PROJECT.to_matrix(e.mirrored()));
+            prop_assert!((mv - DVec3::new(v.x, -v.y, -v.z)).length() < 1e-9);
         }
 
         #[test]

@@ -220,7 +220,7 @@ fn out_of_range_augmentation_flags_are_refused_by_name() {
 /// model.json records them, a warm restart takes them from --init, a mismatch is refused by
 /// name, and eval runs the network.
 #[test]
-fn a_wider_network_trains_restarts_and_evaluates() {
+fn a_wider_network_trains_restarts_onto_the_rotation_vector_and_evaluates() {
     let tmp = tempfile::tempdir().unwrap();
     let data = tmp.path().join("data");
     let (run, warm) = (tmp.path().join("run"), tmp.path().join("warm"));
@@ -259,8 +259,15 @@ fn a_wider_network_trains_restarts_and_evaluates() {
     );
     let mut warm_args = vec!["--synthetic", "--data", s(&data), "--init", s(&run)];
     warm_args.extend(["--out", s(&warm), "--epochs", "1", "--quiet"]);
+    warm_args.extend(["--target", "rotation-vector"]);
     ok("train", &warm_args);
     assert_eq!(model(&warm)["filters"], 12);
+    assert_eq!(
+        model(&run)["target"],
+        serde_json::Value::Null,
+        "the paper's Euler output"
+    );
+    assert_eq!(model(&warm)["target"], "rotation-vector");
     let other = tmp.path().join("other");
     let mut bad = vec!["--synthetic", "--data", s(&data), "--init", s(&run)];
     bad.extend([

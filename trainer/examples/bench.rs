@@ -130,7 +130,7 @@ fn main() -> Result<()> {
             for (d, l) in depths.iter().zip(labels) {
                 x.extend(network_input(d, &l.intrinsics, &spec(l))?);
                 let e = l.euler_project();
-                t.extend([e.pitch, e.yaw, e.roll].map(|a| (a / cfg.angle_scale_deg) as f32));
+                t.extend(cfg.encode([e.pitch, e.yaw, e.roll]));
             }
             Inputs { x, t }
         }

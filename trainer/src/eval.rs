@@ -42,8 +42,9 @@ impl Trained {
         }
     }
 
-    /// Network outputs (scaled angles) of `n` stacked 64x64 inputs, averaged with those of the
-    /// mirrored inputs where [`Trained::mirror_average`] is set.
+    /// Network outputs (scaled, [`HeadPoseNetConfig::decode`] gives the angles) of `n` stacked
+    /// 64x64 inputs, averaged with those of the mirrored inputs where
+    /// [`Trained::mirror_average`] is set (either target mirrors as the angles do).
     pub fn predict(&self, inputs: Vec<f32>, n: usize) -> Result<Vec<[f32; 3]>> {
         if !self.mirror_average {
             return self.predict_plain(inputs, n);
@@ -458,14 +459,12 @@ pub fn predict_frames_fast(
     progress: Option<&indicatif::ProgressBar>,
 ) -> Vec<[f64; 3]> {
     use rayon::prelude::*;
-    let s = cfg.angle_scale_deg;
     let mut out = Vec::with_capacity(idx.len());
     for chunk in idx.chunks(256) {
         let part: Vec<[f64; 3]> = chunk
             .par_iter()
             .map_init(crate::infer::Scratch::default, |scr, &i| {
-                let y = f.forward(&store.input_view(i, mirror), scr);
-                y.map(|v| v as f64 * s)
+                cfg.decode(f.forward(&store.input_view(i, mirror), scr))
             })
             .collect();
         out.extend(part);

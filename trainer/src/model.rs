@@ -18,7 +18,8 @@
 //!
 //! **Output scale**: the three outputs are (pitch, yaw, roll) in degrees (project convention,
 //! `headpose_core::Convention::PROJECT`) divided by `angle_scale_deg` = 90, so +-90 degrees maps
-//! to +-1 (the paper normalises angles to [-1, 1]).
+//! to +-1 (the paper normalises angles to [-1, 1]). With [`PoseTarget::RotationVector`] (not
+//! the paper's) they are the rotation vector in degrees divided by the same scale instead.
 
 use burn::config::Config;
 use burn::module::Module;
@@ -26,6 +27,22 @@ use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
 use burn::nn::{Linear, LinearConfig};
 use burn::tensor::{Device, Tensor};
+use glam::DVec3;
+use headpose_core::pose::{Convention, EulerDeg, from_rotation_vector_deg, rotation_vector_deg};
+use serde::{Deserialize, Serialize};
+
+/// What the network's three outputs mean.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum PoseTarget {
+    /// The paper's: (pitch, yaw, roll), project convention.
+    #[default]
+    Euler,
+    /// The rotation vector (axis times angle, [`rotation_vector_deg`]): the same three numbers
+    /// near the frontal pose, but without the Euler angles' coupling of pitch and roll as |yaw|
+    /// grows (their Jacobian's determinant is cos(yaw)). Decoded to Euler angles for every metric.
+    RotationVector,
+}
 
 /// Architecture of one branch. Saved as `model.json` beside the weights.
 #[derive(Config, Debug, PartialEq)]
@@ -49,6 +66,9 @@ pub struct HeadPoseNetConfig {
     /// 5x slower than its exp (measured, see the README).
     #[config(default = true)]
     pub exp_tanh: bool,
+    /// What the outputs mean; absent (`None`, as in every model.json written before it
+    /// existed) is [`PoseTarget::Euler`], the paper's.
+    pub target: Option<PoseTarget>,
 }
 
 impl HeadPoseNetConfig {
@@ -65,8 +85,39 @@ impl HeadPoseNetConfig {
         [c1, p1, c2, p2, c3, p3, c4, c5]
     }
 
-    /// The same weights fit both and mean the same outputs (`exp_tanh` is how tanh is
-    /// computed, not what).
+    /// What the outputs mean.
+    pub fn pose_target(&self) -> PoseTarget {
+        self.target.unwrap_or_default()
+    }
+
+    /// The network's target for a pose, (pitch, yaw, roll) in degrees, project convention: the
+    /// one definition of the output scale and meaning, used by training and by every reader.
+    pub fn encode(&self, angles: [f64; 3]) -> [f32; 3] {
+        let v = match self.pose_target() {
+            PoseTarget::Euler => angles,
+            PoseTarget::RotationVector => {
+                let e = EulerDeg::new(angles[0], angles[1], angles[2]);
+                rotation_vector_deg(&Convention::PROJECT.to_matrix(e)).to_array()
+            }
+        };
+        v.map(|a| (a / self.angle_scale_deg) as f32)
+    }
+
+    /// (pitch, yaw, roll) in degrees, project convention, of the network's outputs (the inverse
+    /// of [`HeadPoseNetConfig::encode`]).
+    pub fn decode(&self, y: [f32; 3]) -> [f64; 3] {
+        let v = y.map(|a| a as f64 * self.angle_scale_deg);
+        match self.pose_target() {
+            PoseTarget::Euler => v,
+            PoseTarget::RotationVector => Convention::PROJECT
+                .from_matrix(&from_rotation_vector_deg(DVec3::from_array(v)))
+                .as_array(),
+        }
+    }
+
+    /// The same weights fit both and their outputs have the same scale (`exp_tanh` is how tanh
+    /// is computed, not what). The target may differ: a warm restart onto the other target
+    /// starts from an output layer that near the frontal pose means about the same.
     pub fn same_network(&self, other: &Self) -> bool {
         (
             self.input_size,
@@ -267,9 +318,61 @@ mod tests {
     }
 
     #[test]
+    fn targets_decode_what_they_encode() {
+        let euler = HeadPoseNetConfig::new();
+        let rv = HeadPoseNetConfig::new().with_target(Some(PoseTarget::RotationVector));
+        assert_eq!(euler.pose_target(), PoseTarget::Euler);
+        for a in [
+            [0.0, 0.0, 0.0],
+            [-55.0, 72.0, 41.0],
+            [30.0, -60.0, -45.0],
+            [12.0, 5.0, -3.0],
+        ] {
+            assert_eq!(euler.encode(a), a.map(|v| (v / 90.0) as f32));
+            for cfg in [&euler, &rv] {
+                let back = cfg.decode(cfg.encode(a));
+                for k in 0..3 {
+                    assert!(
+                        (back[k] - a[k]).abs() < 1e-3,
+                        "{:?} {a:?}: {back:?}",
+                        cfg.target
+                    );
+                }
+            }
+        }
+        // Away from the frontal pose the two targets differ: the rotation vector of a pose at
+        // 70 degrees of yaw with pitch and roll is not its Euler angles.
+        let a = [40.0, 70.0, 40.0];
+        let d = rv
+            .encode(a)
+            .iter()
+            .zip(euler.encode(a))
+            .map(|(x, y)| (x - y).abs())
+            .sum::<f32>();
+        assert!(d > 0.1, "{d}");
+    }
+
+    #[test]
+    fn a_model_json_without_target_is_the_papers_euler_output() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("model.json");
+        std::fs::write(
+            &path,
+            r#"{"input_size": 64, "filters": 30, "features": 120, "hidden": 84,
+                "angle_scale_deg": 90.0, "exp_tanh": true}"#,
+        )
+        .unwrap();
+        let cfg = HeadPoseNetConfig::load(&path).unwrap();
+        assert_eq!(cfg.pose_target(), PoseTarget::Euler);
+        assert_eq!(cfg, HeadPoseNetConfig::new());
+    }
+
+    #[test]
     fn config_and_weights_round_trip() {
         let dir = tempfile::tempdir().unwrap();
-        let cfg = HeadPoseNetConfig::new().with_angle_scale_deg(60.0);
+        let cfg = HeadPoseNetConfig::new()
+            .with_angle_scale_deg(60.0)
+            .with_target(Some(PoseTarget::RotationVector));
         cfg.save(dir.path().join("model.json")).unwrap();
         let back = HeadPoseNetConfig::load(dir.path().join("model.json")).unwrap();
         assert_eq!(back, cfg);

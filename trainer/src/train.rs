@@ -34,7 +34,7 @@ use crate::backend::BackendKind;
 use crate::data::{self, AugmentConfig, CropStore, PairSampler, Source};
 use crate::fasttrain::{Example, Sgd, Trainee};
 use crate::infer::{Engine, Params};
-use crate::model::{HeadPoseNet, HeadPoseNetConfig};
+use crate::model::{HeadPoseNet, HeadPoseNetConfig, PoseTarget};
 use crate::plot::{Panel, Series, save_panels};
 use crate::preprocess::INPUT_SIZE;
 
@@ -281,9 +281,9 @@ fn augmented(store: &CropStore, idx: &[usize], aug: &AugmentConfig, seed: u64) -
 }
 
 /// Scaled target angles of frames `idx`.
-fn target_rows(store: &CropStore, idx: &[usize], scale: f64) -> Vec<[f32; 3]> {
+fn target_rows(store: &CropStore, idx: &[usize], model: &HeadPoseNetConfig) -> Vec<[f32; 3]> {
     idx.iter()
-        .map(|&i| store.meta[i].angles.map(|a| (a as f64 / scale) as f32))
+        .map(|&i| model.encode(store.meta[i].angles.map(f64::from)))
         .collect()
 }
 
@@ -319,12 +319,11 @@ impl Learner {
         lr: f64,
         mut check: impl FnMut(f64) -> Result<()>,
     ) -> Result<()> {
-        let scale = cfg.model.angle_scale_deg;
         let n = a.len();
         let x1 = augmented(store, a, &cfg.augment, seed);
         let x2 = p.map(|p| augmented(store, p, &cfg.augment, seed ^ 0xABCD_EF01));
-        let t1 = target_rows(store, a, scale);
-        let t2 = p.map(|p| target_rows(store, p, scale));
+        let t1 = target_rows(store, a, &cfg.model);
+        let t2 = p.map(|p| target_rows(store, p, &cfg.model));
         let loss_scale = match cfg.loss_reduction {
             LossReduction::Sum => 1.0,
             LossReduction::Mean => 1.0 / n as f32,
@@ -488,11 +487,7 @@ pub fn predict_frames(
             .try_to_vec::<f32>()
             .map_err(|e| anyhow::anyhow!("reading predictions: {e:?}"))?;
         for r in y.chunks_exact(3) {
-            out.push([
-                r[0] as f64 * cfg.angle_scale_deg,
-                r[1] as f64 * cfg.angle_scale_deg,
-                r[2] as f64 * cfg.angle_scale_deg,
-            ]);
+            out.push(cfg.decode([r[0], r[1], r[2]]));
         }
         if let Some(pb) = progress {
             pb.inc(chunk.len() as u64);
@@ -664,10 +659,17 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
                         depth - Z clipped to +-150 mm; 64x64 area average over measured pixels; \
                         mean 0 / variance 1 over measured pixels, holes = normalised +150 mm (far)"
             .into(),
-        output_scale: format!(
-            "outputs are (pitch, yaw, roll) degrees / {} (project convention, fanelli)",
-            cfg.model.angle_scale_deg
-        ),
+        output_scale: match cfg.model.pose_target() {
+            PoseTarget::Euler => format!(
+                "outputs are (pitch, yaw, roll) degrees / {} (project convention, fanelli)",
+                cfg.model.angle_scale_deg
+            ),
+            PoseTarget::RotationVector => format!(
+                "outputs are the rotation vector (x, y, z; axis times angle) in degrees / {} \
+                 (camera axes; decoded to fanelli pitch, yaw, roll)",
+                cfg.model.angle_scale_deg
+            ),
+        },
     };
     write_json(&out.join(RUN_INFO), &info)?;
 

@@ -101,8 +101,9 @@ fn short_training_learns_and_resumes() {
     let (mirrored, pred) = evaluate(&trained, &sub, false).unwrap();
     assert!(mirrored.mirror_average);
     let y = trained.predict(x, 1).unwrap()[0];
+    let want = trained.config.decode(y);
     for k in 0..3 {
-        let want = y[k] as f64 * trained.config.angle_scale_deg;
+        let want = want[k];
         assert!((pred[0][k] - want).abs() < 1e-3, "{:?} vs {y:?}", pred[0]);
     }
     let m = &mirrored.metrics;

@@ -273,8 +273,8 @@ fn run(a: Args) -> Result<()> {
     let t0 = std::time::Instant::now();
     let y = trained.predict(input, 1)?[0];
     let ms = t0.elapsed().as_secs_f64() * 1e3;
-    let s = trained.config.angle_scale_deg;
-    let e = EulerDeg::new(y[0] as f64 * s, y[1] as f64 * s, y[2] as f64 * s);
+    let [pitch, yaw, roll] = trained.config.decode(y);
+    let e = EulerDeg::new(pitch, yaw, roll);
     let geodesic = truth
         .as_ref()
         .map(|t| headpose_core::pose::geodesic_deg(&t.rotation, &Convention::PROJECT.to_matrix(e)));

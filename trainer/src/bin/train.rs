@@ -8,6 +8,7 @@ use clap::Parser;
 use headpose_realdata::biwi::{self, BiwiDataset, validation_split};
 use headpose_train::data::{AugmentConfig, Source};
 use headpose_train::infer::Engine;
+use headpose_train::model::PoseTarget;
 use headpose_train::train::{
     LossReduction, LrSchedule, TrainOptions, TrainOutcome, init_model_config, train,
 };
@@ -75,6 +76,12 @@ struct Args {
     /// run's].
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u16).range(1..=2048))]
     hidden: Option<u16>,
+    /// What the network regresses [default: euler, the paper's; or the --init run's]:
+    /// `rotation-vector` (axis times angle) has no pitch-roll coupling at high yaw and is
+    /// decoded to the same Euler angles. Switching with --init keeps the output layer's weights,
+    /// which near the frontal pose mean about the same for both.
+    #[arg(long, value_enum, value_name = "TARGET")]
+    target: Option<PoseTarget>,
     #[arg(long, default_value_t = 42)]
     seed: u64,
     /// Use at most N frames of each dataset folder (evenly spaced).
@@ -194,6 +201,9 @@ fn run(a: Args) -> Result<()> {
         if let Some(n) = flag {
             *field = n as usize;
         }
+    }
+    if let Some(t) = a.target {
+        model.target = Some(t);
     }
     let cfg = TrainConfig::new()
         .with_model(model)
