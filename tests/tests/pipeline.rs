@@ -114,6 +114,18 @@ fn gen_train_eval_predict() {
         "{report}"
     );
     assert!(table.contains("by |yaw|"), "{table}");
+    // The error about the head's own axes: three finite, non-negative means, no larger in sum
+    // than the geodesic error allows (each component is at most the rotation's angle).
+    let axes = &report["head_axes"];
+    let geo = report["metrics"]["geodesic"]["mean"].as_f64().unwrap();
+    for k in ["nod", "turn", "tilt"] {
+        let v = axes[k].as_f64().unwrap_or(f64::NAN);
+        assert!(
+            (0.0..=geo + 1e-9).contains(&v),
+            "{k} {v} vs geodesic {geo}: {report}"
+        );
+    }
+    assert!(table.contains("head's own axes"), "{table}");
 
     let ds = Dataset::open(&test_data).unwrap();
     let l = &ds.labels[0];

@@ -6,7 +6,7 @@ use anyhow::{Context, Result, bail};
 use burn::config::Config;
 use burn::module::Module;
 use burn::tensor::Device;
-use headpose_core::pose::geodesic_deg;
+use headpose_core::pose::{geodesic_deg, rotation_vector_deg};
 use headpose_core::{Convention, EulerDeg};
 use serde::{Deserialize, Serialize};
 
@@ -225,6 +225,56 @@ pub fn frame_errors(pred: &[[f64; 3]], truth: &[[f64; 3]]) -> (Vec<[f64; 3]>, Ve
         .unzip()
 }
 
+/// Each frame's rotation error about the head's own axes: `R_true^T R_pred` as a rotation
+/// vector in the head frame, absolute, degrees (x nod, y turn, z tilt; [`HeadAxes`]).
+pub fn head_axis_errors(pred: &[[f64; 3]], truth: &[[f64; 3]]) -> Vec<[f64; 3]> {
+    let c = Convention::PROJECT;
+    pred.iter()
+        .zip(truth)
+        .map(|(p, t)| {
+            let rp = c.to_matrix(EulerDeg::new(p[0], p[1], p[2]));
+            let rt = c.to_matrix(EulerDeg::new(t[0], t[1], t[2]));
+            rotation_vector_deg(&(rt.transpose() * rp)).abs().to_array()
+        })
+        .collect()
+}
+
+/// Mean absolute rotation error about the head's own axes (head frame: x towards the subject's
+/// left, y towards the chin, z from the face to the back of the head), degrees. Unlike the
+/// Euler angles these need no convention and do not couple as |yaw| nears 90 degrees; near the
+/// frontal pose they are the pitch, yaw and roll errors.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct HeadAxes {
+    /// About x: nodding.
+    pub nod: f64,
+    /// About y: turning.
+    pub turn: f64,
+    /// About z, the face's forward axis: tilting.
+    pub tilt: f64,
+}
+
+impl HeadAxes {
+    /// The mean of `errors` ([`head_axis_errors`]) over the frames `idx`.
+    fn mean(errors: &[[f64; 3]], idx: impl Iterator<Item = usize>) -> HeadAxes {
+        let (mut s, mut n) = ([0.0; 3], 0usize);
+        for i in idx {
+            (0..3).for_each(|k| s[k] += errors[i][k]);
+            n += 1;
+        }
+        let n = n.max(1) as f64;
+        HeadAxes {
+            nod: s[0] / n,
+            turn: s[1] / n,
+            tilt: s[2] / n,
+        }
+    }
+
+    /// Over every frame of `pred` against `truth`.
+    pub fn of(pred: &[[f64; 3]], truth: &[[f64; 3]]) -> HeadAxes {
+        HeadAxes::mean(&head_axis_errors(pred, truth), 0..truth.len())
+    }
+}
+
 pub fn metrics(pred: &[[f64; 3]], truth: &[[f64; 3]]) -> Metrics {
     let (abs, geo) = frame_errors(pred, truth);
     let col = |k: usize| abs.iter().map(|a| a[k]).collect::<Vec<_>>();
@@ -335,6 +385,9 @@ pub struct YawBand {
     pub mae: PerAngle,
     /// Mean geodesic error, degrees.
     pub geodesic: f64,
+    /// Mean error about the head's own axes, degrees.
+    #[serde(default)]
+    pub head_axes: Option<HeadAxes>,
 }
 
 /// Band edges of [`yaw_bands`], degrees of |yaw|.
@@ -344,6 +397,7 @@ pub const YAW_BAND_EDGES: [f64; 4] = [0.0, 30.0, 60.0, 180.0];
 /// left out. The per-frame errors are computed once, then averaged per band.
 pub fn yaw_bands(pred: &[[f64; 3]], truth: &[[f64; 3]]) -> Vec<YawBand> {
     let (abs, geo) = frame_errors(pred, truth);
+    let axes = head_axis_errors(pred, truth);
     YAW_BAND_EDGES
         .windows(2)
         .filter_map(|e| {
@@ -362,6 +416,7 @@ pub fn yaw_bands(pred: &[[f64; 3]], truth: &[[f64; 3]]) -> Vec<YawBand> {
                     roll: mean(&|i| abs[i][2]),
                 },
                 geodesic: mean(&|i| geo[i]),
+                head_axes: Some(HeadAxes::mean(&axes, idx.iter().copied())),
             })
         })
         .collect()
@@ -386,6 +441,9 @@ pub struct Report {
     /// The errors by band of |true yaw| (0-30, 30-60, 60+ degrees).
     #[serde(default)]
     pub by_yaw: Vec<YawBand>,
+    /// The mean error about the head's own axes over every frame.
+    #[serde(default)]
+    pub head_axes: Option<HeadAxes>,
 }
 
 /// Evaluate a trained network on every frame of `store`.
@@ -444,6 +502,7 @@ pub fn evaluate(
             mirror_average: t.mirror_average,
             per_person: per_person(&store.meta, &pred, &truth),
             by_yaw: yaw_bands(&pred, &truth),
+            head_axes: Some(HeadAxes::of(&pred, &truth)),
         },
         pred,
     ))
@@ -601,6 +660,33 @@ mod tests {
         assert!((p.mean_signed_error.pitch - 1.0).abs() < 1e-12, "{p:?}");
         assert!(p.mean_abs_bias.yaw.abs() < 1e-12 && (p.mae_without_bias.yaw - 1.0).abs() < 1e-12);
         assert!(per_person(&m[..2], &pred[..2], &truth[..2]).is_none());
+    }
+
+    #[test]
+    fn head_axes_are_the_error_about_the_heads_own_axes() {
+        // Frontal: an error of 2 degrees of pitch is 2 degrees of nod.
+        let h = HeadAxes::of(&[[2.0, 0.0, 0.0]], &[[0.0, 0.0, 0.0]]);
+        assert!(
+            (h.nod - 2.0).abs() < 1e-9 && h.turn < 1e-9 && h.tilt < 1e-9,
+            "{h:?}"
+        );
+        // At 80 degrees of yaw a 1 degree nod of the head reads as large, opposite pitch and
+        // roll errors; about the head's axes it is still 1 degree of nod.
+        let c = Convention::PROJECT;
+        let truth = EulerDeg::new(10.0, 80.0, 5.0);
+        let nodded = c.to_matrix(truth) * glam::DMat3::from_rotation_x(1f64.to_radians());
+        let p = c.from_matrix(&nodded);
+        let (abs, _) = frame_errors(&[p.as_array()], &[truth.as_array()]);
+        assert!(
+            abs[0][0] > 2.0 && abs[0][2] > 2.0,
+            "Euler errors {:?}",
+            abs[0]
+        );
+        let h = HeadAxes::of(&[p.as_array()], &[truth.as_array()]);
+        assert!(
+            (h.nod - 1.0).abs() < 1e-6 && h.turn < 1e-6 && h.tilt < 1e-6,
+            "{h:?}"
+        );
     }
 
     #[test]

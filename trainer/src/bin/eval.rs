@@ -192,6 +192,13 @@ fn run(a: Args) -> Result<()> {
             b.mean_signed_error.yaw
         );
     }
+    if let Some(h) = report.head_axes {
+        println!(
+            "about the head's own axes, nod / tilt / turn MAE: {:.2} / {:.2} / {:.2} degrees \
+             (no Euler coupling at high yaw)",
+            h.nod, h.tilt, h.turn
+        );
+    }
     if !report.by_yaw.is_empty() {
         let bands: Vec<String> = report
             .by_yaw
@@ -202,8 +209,12 @@ fn run(a: Args) -> Result<()> {
                 } else {
                     format!("-{}", b.hi_deg)
                 };
+                let axes = b
+                    .head_axes
+                    .map(|h| format!(", head axes {:.2} / {:.2} / {:.2}", h.nod, h.tilt, h.turn))
+                    .unwrap_or_default();
                 format!(
-                    "{}{hi} ({} frames) {:.2} / {:.2} / {:.2}, geodesic {:.2}",
+                    "{}{hi} ({} frames) {:.2} / {:.2} / {:.2}, geodesic {:.2}{axes}",
                     b.lo_deg, b.frames, b.mae.pitch, b.mae.roll, b.mae.yaw, b.geodesic
                 )
             })
