@@ -280,6 +280,20 @@ fn a_wider_network_trains_restarts_onto_the_rotation_vector_and_evaluates() {
         "the paper's Euler output"
     );
     assert_eq!(model(&warm)["target"], "rotation-vector");
+    // The loss on decoded angles has no burn autodiff path: refused before any file is written.
+    let burn = tmp.path().join("burn");
+    let mut refused = vec![
+        "--synthetic",
+        "--data",
+        s(&data),
+        "--out",
+        s(&burn),
+        "--quiet",
+    ];
+    refused.extend(["--target", "rotation-vector", "--loss-on", "angles"]);
+    let err = fails("train", &[&refused[..], &["--engine", "burn"]].concat());
+    assert!(err.contains("fast CPU engine"), "{err}");
+    assert!(!burn.exists(), "a refused run left {}", burn.display());
     let other = tmp.path().join("other");
     let mut bad = vec!["--synthetic", "--data", s(&data), "--init", s(&run)];
     bad.extend([

@@ -100,6 +100,10 @@ pub struct StepLoss {
     pub total: f64,
 }
 
+/// A map of the three outputs to the loss's space and its Jacobian
+/// ([`Trainee::gradients_through`]).
+pub type Head<'a> = dyn Fn([f32; 3]) -> ([f32; 3], [[f32; 3]; 3]) + Sync + 'a;
+
 /// One training example: a network input (`input_len()` floats) and its target (scaled
 /// angles).
 pub type Example<'a> = (&'a [f32], [f32; 3]);
@@ -183,6 +187,32 @@ impl Trainee {
         b: Option<&[Example<'_>]>,
         scale: f32,
     ) -> (Params, StepLoss) {
+        self.gradients_through(a, b, scale, None)
+    }
+
+    /// [`Trainee::gradients`] with the losses taken on `head(f(x))` instead of the outputs
+    /// `f(x)`: `head` gives the loss-space value and its Jacobian `J[k][m] = d value_k / d f_m`
+    /// ([`crate::model::HeadPoseNetConfig::angles_and_jacobian`]), the targets are in that
+    /// space, and the gradient goes back through `J^T`. `None` is the identity.
+    pub fn gradients_through(
+        &self,
+        a: &[Example<'_>],
+        b: Option<&[Example<'_>]>,
+        scale: f32,
+        head: Option<&Head<'_>>,
+    ) -> (Params, StepLoss) {
+        let through = |f: [f32; 3]| match head {
+            None => (f, None),
+            Some(h) => {
+                let (v, j) = h(f);
+                (v, Some(j))
+            }
+        };
+        // J^T g: the gradient with respect to the outputs of one with respect to head(f).
+        let back = |j: Option<[[f32; 3]; 3]>, g: [f32; 3]| match j {
+            None => g,
+            Some(j) => std::array::from_fn(|m| (0..3).map(|k| j[k][m] * g[k]).sum()),
+        };
         if let Some(b) = b {
             assert_eq!(a.len(), b.len(), "pairs");
         }
@@ -197,16 +227,17 @@ impl Trainee {
                     let mut loss = 0.0f64;
                     for i in c * chunk..((c + 1) * chunk).min(n) {
                         let (x1, y1) = a[i];
-                        let f1 = self.forward(x1, t1, w);
+                        let (f1, j1) = through(self.forward(x1, t1, w));
                         let d1: [f32; 3] = std::array::from_fn(|k| f1[k] - y1[k]);
                         match b {
                             None => {
                                 loss += d1.iter().map(|d| (d * d) as f64).sum::<f64>();
-                                self.backward(t1, w, d1.map(|d| 2.0 * scale * d), &mut g);
+                                let g1 = back(j1, d1.map(|d| 2.0 * scale * d));
+                                self.backward(t1, w, g1, &mut g);
                             }
                             Some(b) => {
                                 let (x2, y2) = b[i];
-                                let f2 = self.forward(x2, t2, w);
+                                let (f2, j2) = through(self.forward(x2, t2, w));
                                 let d2: [f32; 3] = std::array::from_fn(|k| f2[k] - y2[k]);
                                 // L_siam's residual: (f1 - f2) - (y1 - y2).
                                 let ds: [f32; 3] = std::array::from_fn(|k| d1[k] - d2[k]);
@@ -215,6 +246,7 @@ impl Trainee {
                                     .sum::<f64>();
                                 let g1 = std::array::from_fn(|k| 2.0 * scale * (d1[k] + ds[k]));
                                 let g2 = std::array::from_fn(|k| 2.0 * scale * (d2[k] - ds[k]));
+                                let (g1, g2) = (back(j1, g1), back(j2, g2));
                                 self.backward(t1, w, g1, &mut g);
                                 self.backward(t2, w, g2, &mut g);
                             }
@@ -835,6 +867,40 @@ mod tests {
         let (g3, l3) = run(3);
         assert_eq!(l1, l3);
         assert_eq!(g1, g3);
+    }
+
+    #[test]
+    fn gradients_through_a_head_go_back_through_its_jacobian() {
+        // head(f) = 2 f: the loss sum (2 f - y)^2 is 4 sum (f - y / 2)^2, so its gradient is
+        // 4 times that of the plain loss on targets y / 2, for the single and Siamese losses.
+        let cfg = HeadPoseNetConfig::new();
+        let device = Device::flex();
+        device.seed(9);
+        let net = cfg.init(&device);
+        let t = Trainee::new(Params::from_burn(&net, &cfg).unwrap()).unwrap();
+        let n = 8;
+        let x = random_inputs(n, &device);
+        let y = targets(n);
+        let half: Vec<[f32; 3]> = y.iter().map(|v| v.map(|c| c / 2.0)).collect();
+        let ex: Vec<Example<'_>> = x.chunks(4096).zip(y.iter().copied()).collect();
+        let eh: Vec<Example<'_>> = x.chunks(4096).zip(half.iter().copied()).collect();
+        let double = |f: [f32; 3]| {
+            let j = std::array::from_fn(|k| std::array::from_fn(|m| 2.0 * f32::from(k == m)));
+            (f.map(|v| 2.0 * v), j)
+        };
+        for siamese in [false, true] {
+            let (b, bh) = (siamese.then_some(&ex[4..]), siamese.then_some(&eh[4..]));
+            let (g, l) = t.gradients_through(&ex[..4], b, 0.25, Some(&double));
+            let (gh, lh) = t.gradients(&eh[..4], bh, 0.25);
+            assert!(
+                (l.total - 4.0 * lh.total).abs() < 1e-4 * l.total,
+                "{l:?} {lh:?}"
+            );
+            let mut want = gh.clone();
+            want.tensors_mut()
+                .for_each(|v| v.iter_mut().for_each(|c| *c *= 4.0));
+            assert!(max_rel_diff(&g, &want) < 1e-5, "siamese {siamese}");
+        }
     }
 
     #[test]

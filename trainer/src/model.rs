@@ -115,6 +115,43 @@ impl HeadPoseNetConfig {
         }
     }
 
+    /// The network's outputs `y` as scaled Euler angles (what [`HeadPoseNetConfig::encode`]
+    /// gives under the Euler target) and the Jacobian `J[k][m] = d angle_k / d y_m` of that
+    /// map, for a loss on the angles whatever the target (`train --loss-on angles`). The
+    /// rotation vector's Jacobian is taken by central differences (step 1e-4 of the scaled
+    /// output, 0.009 degrees): six decodes, nothing next to the network.
+    pub fn angles_and_jacobian(&self, y: [f32; 3]) -> ([f32; 3], [[f32; 3]; 3]) {
+        let s = self.angle_scale_deg;
+        let angles = |y: [f64; 3]| -> [f64; 3] {
+            match self.pose_target() {
+                PoseTarget::Euler => y,
+                PoseTarget::RotationVector => {
+                    let v = DVec3::from_array(y.map(|v| v * s));
+                    let e = Convention::PROJECT.from_matrix(&from_rotation_vector_deg(v));
+                    e.as_array().map(|a| a / s)
+                }
+            }
+        };
+        let y64 = y.map(f64::from);
+        let a = angles(y64).map(|v| v as f32);
+        if self.pose_target() == PoseTarget::Euler {
+            let id = std::array::from_fn(|k| std::array::from_fn(|m| f32::from(k == m)));
+            return (a, id);
+        }
+        let h = 1e-4;
+        let mut j = [[0f32; 3]; 3];
+        for m in 0..3 {
+            let (mut up, mut down) = (y64, y64);
+            up[m] += h;
+            down[m] -= h;
+            let (au, ad) = (angles(up), angles(down));
+            for k in 0..3 {
+                j[k][m] = ((au[k] - ad[k]) / (2.0 * h)) as f32;
+            }
+        }
+        (a, j)
+    }
+
     /// The same weights fit both and their outputs have the same scale (`exp_tanh` is how tanh
     /// is computed, not what). The target may differ: a warm restart onto the other target
     /// starts from an output layer that near the frontal pose means about the same.
@@ -350,6 +387,42 @@ mod tests {
             .map(|(x, y)| (x - y).abs())
             .sum::<f32>();
         assert!(d > 0.1, "{d}");
+    }
+
+    #[test]
+    fn the_angles_jacobian_matches_the_decode() {
+        let rv = HeadPoseNetConfig::new().with_target(Some(PoseTarget::RotationVector));
+        for a in [[0.0, 0.0, 0.0], [-40.0, 70.0, 30.0], [25.0, -55.0, -45.0]] {
+            let y = rv.encode(a);
+            let (angles, j) = rv.angles_and_jacobian(y);
+            for k in 0..3 {
+                assert!(
+                    (angles[k] as f64 * 90.0 - a[k]).abs() < 1e-3,
+                    "{a:?}: {angles:?}"
+                );
+            }
+            // A small step of the outputs moves the decoded angles by J times the step.
+            let dy = [3e-4f32, -2e-4, 1e-4];
+            let moved = rv.decode(std::array::from_fn(|m| y[m] + dy[m]));
+            for k in 0..3 {
+                let lin = angles[k] + (0..3).map(|m| j[k][m] * dy[m]).sum::<f32>();
+                let err = (moved[k] / 90.0 - lin as f64).abs();
+                // The step moves each angle by up to about 1e-3: J is right to 1 %.
+                assert!(err < 1e-5, "{a:?} angle {k}: {err}");
+            }
+        }
+        // Near the frontal pose the rotation vector is the angles: J is about the identity.
+        let (_, j) = rv.angles_and_jacobian([0.0; 3]);
+        for (k, row) in j.iter().enumerate() {
+            for (m, v) in row.iter().enumerate() {
+                assert!((v - f32::from(k == m)).abs() < 1e-3, "{j:?}");
+            }
+        }
+        let euler = HeadPoseNetConfig::new();
+        assert_eq!(
+            euler.angles_and_jacobian([0.2, -0.1, 0.3]).0,
+            [0.2, -0.1, 0.3]
+        );
     }
 
     #[test]

@@ -48,6 +48,20 @@ pub enum LossReduction {
     Mean,
 }
 
+/// Where the squared errors are taken.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum LossOn {
+    /// On the network's outputs against the encoded targets (the paper's, whose outputs are
+    /// the angles).
+    #[default]
+    Outputs,
+    /// On the Euler angles decoded from the outputs, whatever the target: with
+    /// `--target rotation-vector`, the rotation vector's smooth outputs scored on the paper's
+    /// metric (the gradient goes back through the decode's Jacobian; fast CPU engine only).
+    Angles,
+}
+
 /// Learning-rate schedule from `lr_start` to `lr_end` over all epochs, updated every step.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
@@ -101,9 +115,19 @@ pub struct TrainConfig {
     pub seed: u64,
     /// At most this many frames from each dataset folder (evenly spaced).
     pub max_frames: Option<usize>,
+    /// Where the loss is taken; absent (as in every train.json written before it existed) is
+    /// [`LossOn::Outputs`].
+    pub loss_on: Option<LossOn>,
 }
 
 impl TrainConfig {
+    /// Whether the loss is taken on decoded angles that are not the outputs themselves
+    /// ([`LossOn::Angles`] with a target other than the Euler angles).
+    pub fn loss_through_decode(&self) -> bool {
+        self.loss_on.unwrap_or_default() == LossOn::Angles
+            && self.model.pose_target() != PoseTarget::Euler
+    }
+
     /// Learning rate at training progress `t` in [0, 1].
     pub fn lr_at(&self, t: f64) -> f64 {
         let t = t.clamp(0.0, 1.0);
@@ -322,8 +346,15 @@ impl Learner {
         let n = a.len();
         let x1 = augmented(store, a, &cfg.augment, seed);
         let x2 = p.map(|p| augmented(store, p, &cfg.augment, seed ^ 0xABCD_EF01));
-        let t1 = target_rows(store, a, &cfg.model);
-        let t2 = p.map(|p| target_rows(store, p, &cfg.model));
+        // With the loss on decoded angles the targets are the angles, as the Euler target's.
+        let euler = HeadPoseNetConfig {
+            target: None,
+            ..cfg.model.clone()
+        };
+        let through = cfg.loss_through_decode();
+        let space = if through { &euler } else { &cfg.model };
+        let t1 = target_rows(store, a, space);
+        let t2 = p.map(|p| target_rows(store, p, space));
         let loss_scale = match cfg.loss_reduction {
             LossReduction::Sum => 1.0,
             LossReduction::Mean => 1.0 / n as f32,
@@ -338,7 +369,9 @@ impl Learner {
                     (Some(x), Some(y)) => Some(x.chunks_exact(px).zip(y.iter().copied()).collect()),
                     _ => None,
                 };
-                let (g, loss) = t.gradients(&e1, e2.as_deref(), loss_scale);
+                let head = |y: [f32; 3]| cfg.model.angles_and_jacobian(y);
+                let head: Option<&crate::fasttrain::Head<'_>> = through.then_some(&head);
+                let (g, loss) = t.gradients_through(&e1, e2.as_deref(), loss_scale, head);
                 check(loss.total)?;
                 t.step(sgd, lr as f32, g, velocity);
                 Ok(())
@@ -559,6 +592,12 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
             "--engine fast is the CPU training engine: use it with --backend flex, or train with \
              --engine burn on {}",
             opts.backend.name()
+        );
+    }
+    if engine == Engine::Burn && cfg.loss_through_decode() {
+        bail!(
+            "--loss-on angles with a --target other than euler runs on the fast CPU engine only \
+             (--backend flex, --engine fast)"
         );
     }
     if opts.progress {

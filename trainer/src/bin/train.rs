@@ -10,7 +10,7 @@ use headpose_train::data::{AugmentConfig, Source};
 use headpose_train::infer::Engine;
 use headpose_train::model::PoseTarget;
 use headpose_train::train::{
-    LossReduction, LrSchedule, TrainOptions, TrainOutcome, init_model_config, train,
+    LossOn, LossReduction, LrSchedule, TrainOptions, TrainOutcome, init_model_config, train,
 };
 use headpose_train::{BackendKind, HeadPoseNetConfig, TrainConfig};
 
@@ -82,6 +82,11 @@ struct Args {
     /// which near the frontal pose mean about the same for both.
     #[arg(long, value_enum, value_name = "TARGET")]
     target: Option<PoseTarget>,
+    /// Take the loss on the outputs (the paper's) or on the Euler angles decoded from them:
+    /// with --target rotation-vector, `angles` scores the smooth outputs on the per-angle metric
+    /// (fast CPU engine only).
+    #[arg(long, value_enum, default_value_t = LossOn::Outputs)]
+    loss_on: LossOn,
     #[arg(long, default_value_t = 42)]
     seed: u64,
     /// Use at most N frames of each dataset folder (evenly spaced).
@@ -219,7 +224,8 @@ fn run(a: Args) -> Result<()> {
         .with_val_fraction(a.val_fraction)
         .with_seed(a.seed)
         .with_grad_clip_norm((a.grad_clip > 0.0).then_some(a.grad_clip))
-        .with_max_frames(a.max_frames);
+        .with_max_frames(a.max_frames)
+        .with_loss_on((a.loss_on != LossOn::Outputs).then_some(a.loss_on));
     let base = TrainOptions {
         out: a.out.clone(),
         backend: a.backend,
