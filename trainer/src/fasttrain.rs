@@ -845,13 +845,19 @@ mod tests {
         worst
     }
 
-    #[test]
-    fn gradients_do_not_depend_on_thread_count() {
+    /// A trainee of the paper's network drawn from `seed`, and the device that drew it.
+    fn paper_trainee(seed: u64) -> (Trainee, Device) {
         let cfg = HeadPoseNetConfig::new();
         let device = Device::flex();
-        device.seed(5);
+        device.seed(seed);
         let net = cfg.init(&device);
         let t = Trainee::new(Params::from_burn(&net, &cfg).unwrap()).unwrap();
+        (t, device)
+    }
+
+    #[test]
+    fn gradients_do_not_depend_on_thread_count() {
+        let (t, device) = paper_trainee(5);
         let n = 40;
         let x = random_inputs(n, &device);
         let y = targets(n);
@@ -873,11 +879,7 @@ mod tests {
     fn gradients_through_a_head_go_back_through_its_jacobian() {
         // head(f) = 2 f: the loss sum (2 f - y)^2 is 4 sum (f - y / 2)^2, so its gradient is
         // 4 times that of the plain loss on targets y / 2, for the single and Siamese losses.
-        let cfg = HeadPoseNetConfig::new();
-        let device = Device::flex();
-        device.seed(9);
-        let net = cfg.init(&device);
-        let t = Trainee::new(Params::from_burn(&net, &cfg).unwrap()).unwrap();
+        let (t, device) = paper_trainee(9);
         let n = 8;
         let x = random_inputs(n, &device);
         let y = targets(n);
