@@ -304,7 +304,7 @@ fn augmented(store: &CropStore, idx: &[usize], aug: &AugmentConfig, seed: u64) -
         .collect()
 }
 
-/// Scaled target angles of frames `idx`.
+/// Network targets of frames `idx` under `model` ([`HeadPoseNetConfig::encode`]).
 fn target_rows(store: &CropStore, idx: &[usize], model: &HeadPoseNetConfig) -> Vec<[f32; 3]> {
     idx.iter()
         .map(|&i| model.encode(store.meta[i].angles.map(f64::from)))
