@@ -106,7 +106,12 @@ impl HeadPoseNetConfig {
     /// (pitch, yaw, roll) in degrees, project convention, of the network's outputs (the inverse
     /// of [`HeadPoseNetConfig::encode`]).
     pub fn decode(&self, y: [f32; 3]) -> [f64; 3] {
-        let v = y.map(|a| a as f64 * self.angle_scale_deg);
+        self.decode_f64(y.map(f64::from))
+    }
+
+    /// [`HeadPoseNetConfig::decode`] of outputs held in f64 (the Jacobian's differences).
+    fn decode_f64(&self, y: [f64; 3]) -> [f64; 3] {
+        let v = y.map(|a| a * self.angle_scale_deg);
         match self.pose_target() {
             PoseTarget::Euler => v,
             PoseTarget::RotationVector => Convention::PROJECT
@@ -121,23 +126,13 @@ impl HeadPoseNetConfig {
     /// rotation vector's Jacobian is taken by central differences (step 1e-4 of the scaled
     /// output, 0.009 degrees): six decodes, nothing next to the network.
     pub fn angles_and_jacobian(&self, y: [f32; 3]) -> ([f32; 3], [[f32; 3]; 3]) {
-        let s = self.angle_scale_deg;
-        let angles = |y: [f64; 3]| -> [f64; 3] {
-            match self.pose_target() {
-                PoseTarget::Euler => y,
-                PoseTarget::RotationVector => {
-                    let v = DVec3::from_array(y.map(|v| v * s));
-                    let e = Convention::PROJECT.from_matrix(&from_rotation_vector_deg(v));
-                    e.as_array().map(|a| a / s)
-                }
-            }
-        };
-        let y64 = y.map(f64::from);
-        let a = angles(y64).map(|v| v as f32);
         if self.pose_target() == PoseTarget::Euler {
             let id = std::array::from_fn(|k| std::array::from_fn(|m| f32::from(k == m)));
-            return (a, id);
+            return (y, id);
         }
+        let angles = |y: [f64; 3]| self.decode_f64(y).map(|a| a / self.angle_scale_deg);
+        let y64 = y.map(f64::from);
+        let a = angles(y64).map(|v| v as f32);
         let h = 1e-4;
         let mut j = [[0f32; 3]; 3];
         for m in 0..3 {

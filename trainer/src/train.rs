@@ -304,10 +304,21 @@ fn augmented(store: &CropStore, idx: &[usize], aug: &AugmentConfig, seed: u64) -
         .collect()
 }
 
-/// Network targets of frames `idx` under `model` ([`HeadPoseNetConfig::encode`]).
-fn target_rows(store: &CropStore, idx: &[usize], model: &HeadPoseNetConfig) -> Vec<[f32; 3]> {
+/// Training targets of frames `idx`: the encoded pose ([`HeadPoseNetConfig::encode`]), or
+/// the scaled Euler angles where the loss is taken on decoded angles
+/// ([`TrainConfig::loss_through_decode`]; [`HeadPoseNetConfig::angles_and_jacobian`]'s space).
+fn target_rows(store: &CropStore, idx: &[usize], cfg: &TrainConfig) -> Vec<[f32; 3]> {
+    let scale = cfg.model.angle_scale_deg;
+    let through = cfg.loss_through_decode();
     idx.iter()
-        .map(|&i| model.encode(store.meta[i].angles.map(f64::from)))
+        .map(|&i| {
+            let a = store.meta[i].angles.map(f64::from);
+            if through {
+                a.map(|v| (v / scale) as f32)
+            } else {
+                cfg.model.encode(a)
+            }
+        })
         .collect()
 }
 
@@ -346,15 +357,8 @@ impl Learner {
         let n = a.len();
         let x1 = augmented(store, a, &cfg.augment, seed);
         let x2 = p.map(|p| augmented(store, p, &cfg.augment, seed ^ 0xABCD_EF01));
-        // With the loss on decoded angles the targets are the angles, as the Euler target's.
-        let euler = HeadPoseNetConfig {
-            target: None,
-            ..cfg.model.clone()
-        };
-        let through = cfg.loss_through_decode();
-        let space = if through { &euler } else { &cfg.model };
-        let t1 = target_rows(store, a, space);
-        let t2 = p.map(|p| target_rows(store, p, space));
+        let t1 = target_rows(store, a, cfg);
+        let t2 = p.map(|p| target_rows(store, p, cfg));
         let loss_scale = match cfg.loss_reduction {
             LossReduction::Sum => 1.0,
             LossReduction::Mean => 1.0 / n as f32,
@@ -370,7 +374,8 @@ impl Learner {
                     _ => None,
                 };
                 let head = |y: [f32; 3]| cfg.model.angles_and_jacobian(y);
-                let head: Option<&crate::fasttrain::Head<'_>> = through.then_some(&head);
+                let head: Option<&crate::fasttrain::Head<'_>> =
+                    cfg.loss_through_decode().then_some(&head);
                 let (g, loss) = t.gradients_through(&e1, e2.as_deref(), loss_scale, head);
                 check(loss.total)?;
                 t.step(sgd, lr as f32, g, velocity);

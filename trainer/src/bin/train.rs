@@ -225,6 +225,7 @@ fn run(a: Args) -> Result<()> {
         .with_seed(a.seed)
         .with_grad_clip_norm((a.grad_clip > 0.0).then_some(a.grad_clip))
         .with_max_frames(a.max_frames)
+        // The default stays absent in train.json, so runs written before the flag still resume.
         .with_loss_on((a.loss_on != LossOn::Outputs).then_some(a.loss_on));
     let base = TrainOptions {
         out: a.out.clone(),
