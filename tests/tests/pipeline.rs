@@ -271,7 +271,7 @@ fn a_wider_network_trains_restarts_onto_the_rotation_vector_and_evaluates() {
     );
     let mut warm_args = vec!["--synthetic", "--data", s(&data), "--init", s(&run)];
     warm_args.extend(["--out", s(&warm), "--epochs", "1", "--quiet"]);
-    warm_args.extend(["--target", "rotation-vector"]);
+    warm_args.extend(["--target", "rotation-vector", "--crop", "tilt"]);
     ok("train", &warm_args);
     assert_eq!(model(&warm)["filters"], 12);
     assert_eq!(
@@ -280,6 +280,69 @@ fn a_wider_network_trains_restarts_onto_the_rotation_vector_and_evaluates() {
         "the paper's Euler output"
     );
     assert_eq!(model(&warm)["target"], "rotation-vector");
+    assert_eq!(model(&warm)["crop"], "tilt");
+    assert_eq!(
+        model(&run)["crop"],
+        serde_json::Value::Null,
+        "the paper's crop"
+    );
+    // eval and predict both turn the tilted view's pose back into the camera's axes: on the
+    // frame highest or lowest in the image (where the turn is largest) they agree.
+    let ev = tmp.path().join("ev");
+    ok(
+        "eval",
+        &[
+            "--model",
+            s(&warm),
+            "--data",
+            s(&data),
+            "--out",
+            s(&ev),
+            "--quiet",
+        ],
+    );
+    let ds = Dataset::open(&data).unwrap();
+    let k = &ds.labels[0].intrinsics;
+    let l = ds
+        .labels
+        .iter()
+        .max_by(|a, b| {
+            (a.center_px[1] - k.cy)
+                .abs()
+                .total_cmp(&(b.center_px[1] - k.cy).abs())
+        })
+        .unwrap();
+    let elevation = ((l.center_px[1] - k.cy) / k.fy).atan().to_degrees();
+    assert!(
+        elevation.abs() > 3.0,
+        "frame {} at {elevation} degrees",
+        l.id
+    );
+    let csv = std::fs::read_to_string(ev.join("predictions.csv")).unwrap();
+    let row: Vec<f64> = csv
+        .lines()
+        .find(|r| r.split(',').next() == Some(&l.id.to_string()))
+        .unwrap_or_else(|| panic!("frame {} not in {csv}", l.id))
+        .split(',')
+        .skip(5)
+        .map(|v| v.parse().unwrap())
+        .collect();
+    let c = format!("{},{},{}", l.center_mm[0], l.center_mm[1], l.center_mm[2]);
+    let mut pa = vec!["--model", s(&warm), "--depth"];
+    let depth = ds.depth_path(l);
+    pa.extend([s(&depth), "--center", &c, "--json"]);
+    let overlay = tmp.path().join("o.png");
+    pa.extend(["--overlay", s(&overlay)]);
+    let out = ok("predict", &pa);
+    let pred: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    for (i, key) in ["pitch", "yaw", "roll"].iter().enumerate() {
+        let p = pred[key].as_f64().unwrap();
+        assert!(
+            (p - row[i]).abs() < 0.01,
+            "{key}: predict {p}, eval {}",
+            row[i]
+        );
+    }
     // The loss on decoded angles has no burn autodiff path: refused before any file is written.
     let burn = tmp.path().join("burn");
     let mut refused = vec![

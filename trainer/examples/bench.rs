@@ -30,9 +30,10 @@ use burn::module::Module;
 use burn::optim::GradientsParams;
 use burn::tensor::{Device, Distribution, Tensor, TensorData};
 use headpose_core::{Dataset, DepthImage, FrameLabel};
+use headpose_train::data::label_spec;
 use headpose_train::fasttrain::{Example, Sgd, Tape, Trainee, Work};
 use headpose_train::infer::{FastNet, Params, Scratch, simd_name, time_ms};
-use headpose_train::preprocess::{CropSpec, INPUT_SIZE, network_input};
+use headpose_train::preprocess::{INPUT_SIZE, network_input};
 use headpose_train::{BackendKind, HeadPoseNetConfig, TrainConfig};
 
 /// Frames used from `BENCH_DATA`: two batches of 64 (the Siamese pair's two sides).
@@ -46,13 +47,6 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 fn result(key: &str, value: f64) {
     println!("RESULT\t{key}\t{value:.6}");
-}
-
-fn spec(l: &FrameLabel) -> CropSpec {
-    CropSpec {
-        center_px: l.center_px,
-        z_mm: l.center_mm[2],
-    }
 }
 
 /// Network inputs (`FRAMES x 64 x 64`) and targets (`FRAMES x 3`, degrees / scale).
@@ -128,7 +122,12 @@ fn main() -> Result<()> {
             let mut x = Vec::with_capacity(FRAMES * PIXELS);
             let mut t = Vec::with_capacity(FRAMES * 3);
             for (d, l) in depths.iter().zip(labels) {
-                x.extend(network_input(d, &l.intrinsics, &spec(l))?);
+                x.extend(network_input(
+                    d,
+                    &l.intrinsics,
+                    &label_spec(l),
+                    cfg.crop_geometry(),
+                )?);
                 let e = l.euler_project();
                 t.extend(cfg.encode([e.pitch, e.yaw, e.roll]));
             }
@@ -232,7 +231,7 @@ fn main() -> Result<()> {
         for i in 0..reps * 10 + 10 {
             let (d, l) = (&depths[i % FRAMES], &labels[i % FRAMES]);
             let t0 = Instant::now();
-            let x = network_input(d, &l.intrinsics, &spec(l))?;
+            let x = network_input(d, &l.intrinsics, &label_spec(l), cfg.crop_geometry())?;
             let t1 = Instant::now();
             let y = net
                 .forward(Tensor::from_data(
@@ -285,7 +284,8 @@ fn main() -> Result<()> {
             let mut i = 0;
             let e_ms = time_ms(reps * 10, || {
                 let (d, l) = (&depths[i % FRAMES], &labels[i % FRAMES]);
-                if let Ok(x) = network_input(d, &l.intrinsics, &spec(l)) {
+                if let Ok(x) = network_input(d, &l.intrinsics, &label_spec(l), cfg.crop_geometry())
+                {
                     std::hint::black_box(fast.forward(&x, &mut scratch));
                 }
                 i += 1;

@@ -17,12 +17,12 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::preprocess::{
-    self, Crop, CropSpec, INPUT_SIZE, R_MM, WIDE_FACTOR, WIDE_SIZE, decode, encode,
+    self, Crop, CropGeometry, CropSpec, INPUT_SIZE, R_MM, WIDE_FACTOR, WIDE_SIZE, decode, encode,
 };
 
 /// Bump when the cache layout or the preprocessing changes.
-const CACHE_VERSION: u32 = 1;
-const CACHE_MAGIC: &[u8; 8] = b"HPCROP01";
+const CACHE_VERSION: u32 = 2;
+const CACHE_MAGIC: &[u8; 8] = b"HPCROP02";
 const WIDE_PIXELS: usize = WIDE_SIZE * WIDE_SIZE;
 
 /// What the trainer keeps of a frame besides its crop.
@@ -37,6 +37,9 @@ pub struct FrameMeta {
     /// Head centre depth minus the median measured depth around its pixel (mm; NaN if none):
     /// what `predict --center-px` adds to the depth it reads.
     pub center_offset_mm: f32,
+    /// The head centre's normalised image ray ([`CropSpec::ray`]): where the crop's view
+    /// frame is, for [`CropGeometry`]s other than the paper's.
+    pub ray: [f32; 2],
 }
 
 /// Frames of one or more datasets, as wide crops (encoded with [`preprocess::encode`]).
@@ -45,6 +48,8 @@ pub struct CropStore {
     pub roots: Vec<PathBuf>,
     pub meta: Vec<FrameMeta>,
     pub wide: Vec<u16>,
+    /// The camera every crop was taken in.
+    pub geometry: CropGeometry,
 }
 
 impl CropStore {
@@ -80,6 +85,23 @@ impl CropStore {
         } else {
             x
         }
+    }
+
+    /// Frame `i`'s pose as its crop sees it ([`CropGeometry::to_view`]): what the network
+    /// regresses. The paper's crop: the label itself.
+    pub fn view_angles(&self, i: usize) -> [f64; 3] {
+        let m = &self.meta[i];
+        self.geometry
+            .to_view(m.ray.map(f64::from), m.angles.map(f64::from))
+    }
+
+    /// Poses predicted in the crops' view frames for frames `idx`, in the camera's axes (the
+    /// labels'), [`CropGeometry::to_camera`].
+    pub fn to_camera(&self, idx: &[usize], pred: Vec<[f64; 3]>) -> Vec<[f64; 3]> {
+        idx.iter()
+            .zip(pred)
+            .map(|(&i, p)| self.geometry.to_camera(self.meta[i].ray.map(f64::from), p))
+            .collect()
     }
 
     /// Median of the centre offsets (see [`FrameMeta::center_offset_mm`]), 0 if unknown.
@@ -118,9 +140,10 @@ pub fn subsample(labels: &[FrameLabel], max: Option<usize>) -> Vec<FrameLabel> {
     }
 }
 
-fn cache_key(labels: &[FrameLabel]) -> Result<u64> {
+fn cache_key(labels: &[FrameLabel], geometry: CropGeometry) -> Result<u64> {
     let mut h = 0xcbf29ce484222325u64;
     fnv1a(&mut h, &CACHE_VERSION.to_le_bytes());
+    fnv1a(&mut h, serde_json::to_string(&geometry)?.as_bytes());
     fnv1a(&mut h, &(WIDE_SIZE as u32).to_le_bytes());
     fnv1a(&mut h, &R_MM.to_le_bytes());
     for l in labels {
@@ -290,18 +313,34 @@ pub struct Opened {
 }
 
 /// Crop one labelled frame (wide crop) and measure its centre offset.
-pub fn crop_frame(reader: &Reader, label: &FrameLabel) -> Result<(Vec<u16>, f32)> {
+pub fn crop_frame(
+    reader: &Reader,
+    label: &FrameLabel,
+    geometry: CropGeometry,
+) -> Result<(Vec<u16>, f32)> {
     let depth = reader.load_depth(label)?;
-    let spec = CropSpec {
-        center_px: label.center_px,
-        z_mm: label.center_mm[2],
-    };
-    let wide = preprocess::crop(&depth, &label.intrinsics, &spec, WIDE_FACTOR, WIDE_SIZE)
-        .with_context(|| format!("frame {} ({})", label.id, label.file))?;
+    let spec = label_spec(label);
+    let wide = preprocess::crop(
+        &depth,
+        &label.intrinsics,
+        &spec,
+        geometry,
+        WIDE_FACTOR,
+        WIDE_SIZE,
+    )
+    .with_context(|| format!("frame {} ({})", label.id, label.file))?;
     let offset = preprocess::median_depth_around(&depth, label.center_px[0], label.center_px[1], 3)
         .map(|m| (label.center_mm[2] - m) as f32)
         .unwrap_or(f32::NAN);
     Ok((wide.data.iter().map(|&v| encode(v)).collect(), offset))
+}
+
+/// Where a labelled frame is cropped: its head centre.
+pub fn label_spec(label: &FrameLabel) -> CropSpec {
+    CropSpec {
+        center_px: label.center_px,
+        z_mm: label.center_mm[2],
+    }
 }
 
 /// Load dataset folders, through a cache in `cache_dir` (one file per folder and selection,
@@ -311,12 +350,21 @@ pub fn load(
     cache_dir: Option<&Path>,
     max_frames: Option<usize>,
     show_progress: bool,
+    geometry: CropGeometry,
 ) -> Result<CropStore> {
     if dirs.is_empty() {
         bail!("no dataset folder given (--data DIR)");
     }
     let sources: Vec<Source> = dirs.iter().cloned().map(Source::from).collect();
-    Ok(load_sources(&sources, cache_dir, max_frames, show_progress, false)?.0)
+    Ok(load_sources(
+        &sources,
+        cache_dir,
+        max_frames,
+        show_progress,
+        false,
+        geometry,
+    )?
+    .0)
 }
 
 /// Load sources (generated folders or real datasets) as [`load`] does. With `skip_corrupt`,
@@ -328,11 +376,15 @@ pub fn load_sources(
     max_frames: Option<usize>,
     show_progress: bool,
     skip_corrupt: bool,
+    geometry: CropGeometry,
 ) -> Result<(CropStore, Vec<Skipped>)> {
     if sources.is_empty() {
         bail!("no dataset given");
     }
-    let mut store = CropStore::default();
+    let mut store = CropStore {
+        geometry,
+        ..CropStore::default()
+    };
     let mut skipped = Vec::new();
     for (di, src) in sources.iter().enumerate() {
         let opened = src.open(skip_corrupt)?;
@@ -346,7 +398,7 @@ pub fn load_sources(
             bail!("dataset {} has no labelled frames", src.root().display());
         }
         let labels = subsample(&opened.labels, max_frames);
-        let key = cache_key(&labels)?;
+        let key = cache_key(&labels, geometry)?;
         let cache_file = cache_dir.map(|c| c.join(format!("crops-{key:016x}.bin")));
         let (meta, wide) = match cache_file.as_deref().map(read_cache) {
             Some(Ok(Some((mut meta, wide))))
@@ -371,7 +423,7 @@ pub fn load_sources(
                 let results: Vec<Result<(Vec<u16>, f32)>> = labels
                     .par_iter()
                     .map(|l| {
-                        let r = crop_frame(&opened.reader, l);
+                        let r = crop_frame(&opened.reader, l, geometry);
                         pb.inc(1);
                         r
                     })
@@ -398,6 +450,7 @@ pub fn load_sources(
                         identity: l.identity,
                         angles: [l.pitch as f32, l.yaw as f32, l.roll as f32],
                         center_offset_mm: offset,
+                        ray: label_spec(l).ray(&l.intrinsics).map(|v| v as f32),
                     });
                 }
                 if let Some(f) = &cache_file {
@@ -431,6 +484,9 @@ fn write_cache(path: &Path, meta: &[FrameMeta], wide: &[u16]) -> Result<()> {
                 w.write_all(&a.to_le_bytes())?;
             }
             w.write_all(&m.center_offset_mm.to_le_bytes())?;
+            for r in m.ray {
+                w.write_all(&r.to_le_bytes())?;
+            }
         }
         let mut bytes = Vec::with_capacity(wide.len() * 2);
         for v in wide {
@@ -463,7 +519,7 @@ fn read_cache(path: &Path) -> Result<Option<CacheContents>> {
     if u32_at(16) as usize != WIDE_SIZE {
         return Ok(None);
     }
-    let rec = 8 + 4 + 12 + 4;
+    let rec = 8 + 4 + 12 + 4 + 8;
     let need = 20 + n * rec + n * WIDE_PIXELS * 2;
     if all.len() != need {
         return Ok(None);
@@ -477,6 +533,7 @@ fn read_cache(path: &Path) -> Result<Option<CacheContents>> {
             identity: u32_at(o + 8),
             angles: [f32_at(o + 12), f32_at(o + 16), f32_at(o + 20)],
             center_offset_mm: f32_at(o + 24),
+            ray: [f32_at(o + 28), f32_at(o + 32)],
         });
     }
     let wide = all[20 + n * rec..]
@@ -744,6 +801,7 @@ mod tests {
                 identity: (i % 7) as u32,
                 angles: [0.0; 3],
                 center_offset_mm: 0.0,
+                ray: [0.0; 2],
             })
             .collect();
         let mut rng = ChaCha8Rng::seed_from_u64(3);

@@ -473,10 +473,12 @@ pub fn evaluate(
     };
     let mut pred = predict(false)?;
     if t.mirror_average {
+        // In the view frame, whose mirror is the crop's.
         for (p, m) in pred.iter_mut().zip(predict(true)?) {
             *p = mirror_mean(*p, m);
         }
     }
+    let pred = store.to_camera(&idx, pred);
     let fps = idx.len() as f64 / t0.elapsed().as_secs_f64();
     pb.finish_and_clear();
     let truth: Vec<[f64; 3]> = store
@@ -633,6 +635,7 @@ mod tests {
             identity,
             angles: [0.0; 3],
             center_offset_mm: 0.0,
+            ray: [0.0; 2],
         };
         // Person 1 errs +1 in pitch, person 2 -1, each +-0.5 from frame to frame; yaw has no
         // bias; the same identity number in another folder is another person.

@@ -815,7 +815,7 @@ pub fn bench(
     let n = fast.input_len();
     let s = cfg.input_size;
     let (depth, k, spec) = frame;
-    let x1 = crate::preprocess::network_input(depth, k, spec)?;
+    let x1 = crate::preprocess::network_input(depth, k, spec, cfg.crop_geometry())?;
     let x64: Vec<f32> = (0..64)
         .flat_map(|i| x1.iter().map(move |v| v + 0.01 * ((i * 7919) % 13) as f32))
         .collect();
@@ -842,15 +842,17 @@ pub fn bench(
         std::hint::black_box(burn_fwd(&x64, 64));
     });
     let crop_ms = time_ms(reps, || {
-        std::hint::black_box(crate::preprocess::network_input(depth, k, spec).ok());
+        std::hint::black_box(
+            crate::preprocess::network_input(depth, k, spec, cfg.crop_geometry()).ok(),
+        );
     });
     let end_to_end_fast_ms = time_ms(reps, || {
-        if let Ok(x) = crate::preprocess::network_input(depth, k, spec) {
+        if let Ok(x) = crate::preprocess::network_input(depth, k, spec, cfg.crop_geometry()) {
             std::hint::black_box(fast.forward(&x, &mut scratch));
         }
     });
     let end_to_end_burn_ms = time_ms(reps, || {
-        if let Ok(x) = crate::preprocess::network_input(depth, k, spec) {
+        if let Ok(x) = crate::preprocess::network_input(depth, k, spec, cfg.crop_geometry()) {
             std::hint::black_box(burn_fwd(&x, 1));
         }
     });

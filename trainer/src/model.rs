@@ -31,6 +31,8 @@ use glam::DVec3;
 use headpose_core::pose::{Convention, EulerDeg, from_rotation_vector_deg, rotation_vector_deg};
 use serde::{Deserialize, Serialize};
 
+use crate::preprocess::CropGeometry;
+
 /// What the network's three outputs mean.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
@@ -69,6 +71,9 @@ pub struct HeadPoseNetConfig {
     /// What the outputs mean; absent (`None`, as in every model.json written before it
     /// existed) is [`PoseTarget::Euler`], the paper's.
     pub target: Option<PoseTarget>,
+    /// Which camera the input is cropped in and the pose is relative to; absent (every
+    /// model.json written before it existed) is [`CropGeometry::Planar`], the paper's.
+    pub crop: Option<CropGeometry>,
 }
 
 impl HeadPoseNetConfig {
@@ -88,6 +93,11 @@ impl HeadPoseNetConfig {
     /// What the outputs mean.
     pub fn pose_target(&self) -> PoseTarget {
         self.target.unwrap_or_default()
+    }
+
+    /// Which camera the input is cropped in.
+    pub fn crop_geometry(&self) -> CropGeometry {
+        self.crop.unwrap_or_default()
     }
 
     /// The network's target for a pose, (pitch, yaw, roll) in degrees, project convention: the
@@ -148,8 +158,9 @@ impl HeadPoseNetConfig {
     }
 
     /// The same weights fit both and their outputs have the same scale (`exp_tanh` is how tanh
-    /// is computed, not what). The target may differ: a warm restart onto the other target
-    /// starts from an output layer that near the frontal pose means about the same.
+    /// is computed, not what). The target and the crop geometry may differ: a warm restart onto
+    /// the other target starts from an output layer that near the frontal pose means about the
+    /// same, and onto the tilted crop from one whose frames look nearly the same.
     pub fn same_network(&self, other: &Self) -> bool {
         (
             self.input_size,

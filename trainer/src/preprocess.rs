@@ -15,12 +15,22 @@
 //!    64x64 crop; **holes then get the normalised "far" value** (+150 mm), i.e. a hole looks like
 //!    background, which is what a Kinect's holes mostly are (hair, silhouette edges, out of range).
 //!
+//! **Crop geometry** ([`CropGeometry`]): the paper's crop is a box of the camera image, so a head
+//! high or low in the image is seen by the network from above or below, while its label is
+//! relative to the camera's axes. `--crop tilt` instead turns a virtual camera about the camera's
+//! x axis until it looks at the head centre, crops its image (depth along its axis, box from its
+//! depth of the centre) and labels the frame in its axes. In the project's Euler convention
+//! (`Rx(pitch)` outermost) that turn is an exact pitch shift, so yaw and roll and the labels'
+//! conditioning stay as they are; predictions are turned back into the camera's axes.
+//!
 //! For augmentation the trainer caches a *wide* crop, [`WIDE_FACTOR`] = 1.25 times the box at
 //! [`WIDE_SIZE`] = 80 pixels (so exactly the same pixel size as the 64-pixel crop), and resamples
 //! jittered or partial windows from it with [`window`]. The identity window of the wide crop is
 //! a pixel-exact copy of its centre 64x64, so training, evaluation and prediction all see the
 //! output of the same [`crop`] function.
 
+use glam::{DMat3, DQuat, DVec3};
+use headpose_core::pose::{Convention, EulerDeg};
 use headpose_core::{DepthImage, Intrinsics};
 use serde::{Deserialize, Serialize};
 
@@ -42,6 +52,66 @@ pub struct CropSpec {
     pub center_px: [f64; 2],
     /// Head centre depth, mm.
     pub z_mm: f64,
+}
+
+impl CropSpec {
+    /// The head centre's ray in normalised image coordinates, `((u - cx) / fx, (v - cy) / fy)`.
+    pub fn ray(&self, k: &Intrinsics) -> [f64; 2] {
+        [
+            (self.center_px[0] - k.cx) / k.fx,
+            (self.center_px[1] - k.cy) / k.fy,
+        ]
+    }
+}
+
+/// Which camera the crop is taken in, and so which axes the network's pose is relative to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum CropGeometry {
+    /// The paper's: a box of the camera image, labels in the camera's axes.
+    #[default]
+    Planar,
+    /// A virtual camera turned about the camera's x axis to look at the head centre: the crop
+    /// and the labels in its axes (an exact pitch shift of the labels).
+    Tilt,
+}
+
+impl CropGeometry {
+    /// Rotation from the crop's view frame to the camera frame (its columns are the view's axes
+    /// in camera coordinates), for a head centre on the normalised image ray `ray`.
+    pub fn view_rotation(self, ray: [f64; 2]) -> DMat3 {
+        match self {
+            CropGeometry::Planar => DMat3::IDENTITY,
+            CropGeometry::Tilt => DMat3::from_quat(DQuat::from_rotation_arc(
+                DVec3::Z,
+                DVec3::new(0.0, ray[1], 1.0).normalize(),
+            )),
+        }
+    }
+
+    /// A pose in the camera's axes (pitch, yaw, roll, degrees, project convention) as the
+    /// crop's view frame sees it: what the network regresses.
+    pub fn to_view(self, ray: [f64; 2], angles: [f64; 3]) -> [f64; 3] {
+        if self == CropGeometry::Planar {
+            return angles;
+        }
+        let c = Convention::PROJECT;
+        let m = self.view_rotation(ray).transpose()
+            * c.to_matrix(EulerDeg::new(angles[0], angles[1], angles[2]));
+        c.from_matrix(&m).as_array()
+    }
+
+    /// Inverse of [`CropGeometry::to_view`]: a pose predicted in the view frame, in the
+    /// camera's axes.
+    pub fn to_camera(self, ray: [f64; 2], angles: [f64; 3]) -> [f64; 3] {
+        if self == CropGeometry::Planar {
+            return angles;
+        }
+        let c = Convention::PROJECT;
+        let m =
+            self.view_rotation(ray) * c.to_matrix(EulerDeg::new(angles[0], angles[1], angles[2]));
+        c.from_matrix(&m).as_array()
+    }
 }
 
 /// A crop box in image pixels: `x0, y0` the top-left edge (continuous coordinates in which pixel
@@ -103,11 +173,13 @@ impl std::error::Error for CropError {}
 
 /// The one crop function: the paper's box (times `factor`) resampled to `size` x `size` by area
 /// averaging over measured pixels, values `d - Z` clipped to +-150 mm, holes `NaN`. Parts of the
-/// box outside the image are holes.
+/// box outside the image are holes. Under a `geometry` other than the paper's the same is done
+/// in the view camera ([`crop_in_view`]).
 pub fn crop(
     depth: &DepthImage,
     k: &Intrinsics,
     spec: &CropSpec,
+    geometry: CropGeometry,
     factor: f64,
     size: usize,
 ) -> Result<Crop, CropError> {
@@ -116,6 +188,10 @@ pub fn crop(
     }
     if !spec.center_px.iter().all(|c| c.is_finite()) {
         return Err(CropError::BadCenter(spec.center_px));
+    }
+    if geometry != CropGeometry::Planar {
+        let view = geometry.view_rotation(spec.ray(k));
+        return Ok(crop_in_view(depth, k, spec, &view, factor, size));
     }
     let b = crop_box(spec, k, factor);
     let (sx, sy) = (b.w / size as f64, b.h / size as f64);
@@ -158,6 +234,95 @@ pub fn crop(
         }
     }
     Ok(Crop { size, data })
+}
+
+/// [`crop`] in a virtual camera of the same centre and focal lengths turned by `view` (view
+/// frame to camera frame): its box is the paper's around the head centre's projection in the
+/// view image with the centre's view depth as `Z`, and its values are depths along the view's
+/// axis. Every camera pixel whose centre falls in an output pixel's footprint (in the view
+/// image) is averaged, as the planar crop does; an output pixel whose footprint holds no pixel
+/// centre (upsampling) takes the pixel under its own centre. With `view` the identity this is
+/// the planar crop up to rounding at footprint edges.
+pub fn crop_in_view(
+    depth: &DepthImage,
+    k: &Intrinsics,
+    spec: &CropSpec,
+    view: &DMat3,
+    factor: f64,
+    size: usize,
+) -> Crop {
+    let to_view = view.transpose();
+    let ray = spec.ray(k);
+    let centre = to_view * (DVec3::new(ray[0], ray[1], 1.0) * spec.z_mm);
+    let z = centre.z;
+    // Box in normalised view-image coordinates (the paper's w = fx R / Z over fx).
+    let (cx, cy) = (centre.x / z, centre.y / z);
+    let (sw, sh) = (R_MM / z * factor, R_MM / z * factor);
+    let (x0, y0) = (cx - sw / 2.0, cy - sh / 2.0);
+    let (iw, ih) = (depth.width as i64, depth.height as i64);
+    let to_pixel = |a: f64, b: f64| {
+        let d = *view * DVec3::new(a, b, 1.0);
+        (k.fx * d.x / d.z + k.cx, k.fy * d.y / d.z + k.cy)
+    };
+    // The box's image in the camera: a quadrilateral, inside the hull of its corners' images.
+    let (mut u_lo, mut u_hi, mut v_lo, mut v_hi) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    for (a, b) in [(x0, y0), (x0 + sw, y0), (x0, y0 + sh), (x0 + sw, y0 + sh)] {
+        let (u, v) = to_pixel(a, b);
+        (u_lo, u_hi, v_lo, v_hi) = (u_lo.min(u), u_hi.max(u), v_lo.min(v), v_hi.max(v));
+    }
+    let clip = |v: f64, n: i64| (v.clamp(-1.0, n as f64) as i64).clamp(0, n);
+    let (px_lo, px_hi) = (clip(u_lo.floor(), iw), clip(u_hi.ceil() + 1.0, iw));
+    let (py_lo, py_hi) = (clip(v_lo.floor(), ih), clip(v_hi.ceil() + 1.0, ih));
+    let value = |d: u16, dir: DVec3| -> f32 {
+        ((to_view * (dir * d as f64)).z - z)
+            .clamp(-DEPTH_HALF_RANGE_MM as f64, DEPTH_HALF_RANGE_MM as f64) as f32
+    };
+    let n = size * size;
+    let (mut sum, mut count, mut covered) = (vec![0.0f64; n], vec![0u32; n], vec![false; n]);
+    for y in py_lo..py_hi {
+        for x in px_lo..px_hi {
+            let dir = DVec3::new((x as f64 - k.cx) / k.fx, (y as f64 - k.cy) / k.fy, 1.0);
+            let q = to_view * dir;
+            if q.z <= 0.0 {
+                continue;
+            }
+            let ox = ((q.x / q.z - x0) / sw * size as f64).floor();
+            let oy = ((q.y / q.z - y0) / sh * size as f64).floor();
+            if ox < 0.0 || oy < 0.0 || ox >= size as f64 || oy >= size as f64 {
+                continue;
+            }
+            let o = oy as usize * size + ox as usize;
+            covered[o] = true;
+            let d = depth.data[(y * iw + x) as usize];
+            if d > 0 {
+                sum[o] += value(d, dir) as f64;
+                count[o] += 1;
+            }
+        }
+    }
+    let mut data = vec![f32::NAN; n];
+    for oy in 0..size {
+        for ox in 0..size {
+            let o = oy * size + ox;
+            if count[o] > 0 {
+                data[o] = (sum[o] / count[o] as f64) as f32;
+            } else if !covered[o] {
+                let a = x0 + (ox as f64 + 0.5) * sw / size as f64;
+                let b = y0 + (oy as f64 + 0.5) * sh / size as f64;
+                let (u, v) = to_pixel(a, b);
+                let (u, v) = (u.round() as i64, v.round() as i64);
+                if (0..iw).contains(&u) && (0..ih).contains(&v) {
+                    let d = depth.data[(v * iw + u) as usize];
+                    if d > 0 {
+                        let dir =
+                            DVec3::new((u as f64 - k.cx) / k.fx, (v as f64 - k.cy) / k.fy, 1.0);
+                        data[o] = value(d, dir);
+                    }
+                }
+            }
+        }
+    }
+    Crop { size, data }
 }
 
 /// A square window of a crop, resampled bilinearly (over measured neighbours only) to `out` x
@@ -248,8 +413,9 @@ pub fn network_input(
     depth: &DepthImage,
     k: &Intrinsics,
     spec: &CropSpec,
+    geometry: CropGeometry,
 ) -> Result<Vec<f32>, CropError> {
-    let wide = crop(depth, k, spec, WIDE_FACTOR, WIDE_SIZE)?;
+    let wide = crop(depth, k, spec, geometry, WIDE_FACTOR, WIDE_SIZE)?;
     Ok(normalise(&center_window(&wide)))
 }
 
@@ -356,7 +522,7 @@ mod tests {
         assert_eq!((b.x0, b.w), (18.0, 64.0));
         img.data[40 * 100 + 50] = 350; // the centre pixel: d - Z = +50
         img.data[40 * 100 + 19] = 250; // d - Z = -50
-        let c = crop(&img, &k, &spec, 1.0, 64).unwrap();
+        let c = crop(&img, &k, &spec, CropGeometry::Planar, 1.0, 64).unwrap();
         // Pixel 50 is the 50 - 18.5 = 31.5 -> output column 32 (footprint [50-0.5.. ]).
         let row = 40 - 8; // y0 = 40 - 32 = 8
         let at = |x: usize| c.data[row * 64 + x];
@@ -379,7 +545,15 @@ mod tests {
             center_px: [320.0, 240.0],
             z_mm: 1000.0,
         };
-        let wide = crop(&img, &k, &spec, WIDE_FACTOR, WIDE_SIZE).unwrap();
+        let wide = crop(
+            &img,
+            &k,
+            &spec,
+            CropGeometry::Planar,
+            WIDE_FACTOR,
+            WIDE_SIZE,
+        )
+        .unwrap();
         assert!(wide.data[0].is_nan());
         let x = normalise(&center_window(&wide));
         assert_eq!(x.len(), 64 * 64);
@@ -410,8 +584,16 @@ mod tests {
             center_px: [310.3, 250.7],
             z_mm: 1000.0,
         };
-        let wide = crop(&img, &k, &spec, WIDE_FACTOR, WIDE_SIZE).unwrap();
-        let direct = crop(&img, &k, &spec, 1.0, INPUT_SIZE).unwrap();
+        let wide = crop(
+            &img,
+            &k,
+            &spec,
+            CropGeometry::Planar,
+            WIDE_FACTOR,
+            WIDE_SIZE,
+        )
+        .unwrap();
+        let direct = crop(&img, &k, &spec, CropGeometry::Planar, 1.0, INPUT_SIZE).unwrap();
         let win = center_window(&wide);
         let same = win
             .data
@@ -423,6 +605,120 @@ mod tests {
     }
 
     #[test]
+    fn the_view_crop_in_the_cameras_own_axes_is_the_planar_crop() {
+        let k = Intrinsics::KINECT_V1;
+        let mut img = flat(640, 480, 0);
+        for (i, d) in img.data.iter_mut().enumerate() {
+            *d = if i % 13 == 0 {
+                0
+            } else {
+                900 + (i % 211) as u16
+            };
+        }
+        // (Not at whole pixels: there the middle footprint edge runs through the centre pixel,
+        // and which side gets it is a rounding tie.)
+        for center_px in [[310.3, 250.7], [120.4, 90.6], [600.2, 400.3]] {
+            let spec = CropSpec {
+                center_px,
+                z_mm: 1000.0,
+            };
+            let planar = crop(
+                &img,
+                &k,
+                &spec,
+                CropGeometry::Planar,
+                WIDE_FACTOR,
+                WIDE_SIZE,
+            );
+            let view = crop_in_view(&img, &k, &spec, &DMat3::IDENTITY, WIDE_FACTOR, WIDE_SIZE);
+            let same = |a: f32, b: f32| (a.is_nan() && b.is_nan()) || (a - b).abs() < 1e-3;
+            let n = planar
+                .unwrap()
+                .data
+                .iter()
+                .zip(&view.data)
+                .filter(|(a, b)| same(**a, **b))
+                .count();
+            assert!(n >= WIDE_SIZE * WIDE_SIZE * 99 / 100, "{center_px:?}: {n}");
+        }
+        // On the image's middle row the tilted view is the camera itself.
+        let spec = CropSpec {
+            center_px: [200.0, k.cy],
+            z_mm: 800.0,
+        };
+        assert_eq!(
+            CropGeometry::Tilt.view_rotation(spec.ray(&k)),
+            DMat3::IDENTITY
+        );
+    }
+
+    #[test]
+    fn a_plane_facing_the_tilted_view_is_flat_in_its_crop() {
+        // A head centre high in the image, and a plane through it square to the ray's vertical
+        // part (the tilted view's axis): flat in the tilt crop, sloped in the planar one.
+        let k = Intrinsics::KINECT_V1;
+        let spec = CropSpec {
+            center_px: [400.0, 90.0],
+            z_mm: 1000.0,
+        };
+        let r = spec.ray(&k);
+        let c = DVec3::new(r[0], r[1], 1.0) * spec.z_mm;
+        let n = DVec3::new(0.0, r[1], 1.0).normalize();
+        let mut img = flat(640, 480, 0);
+        for y in 0..480 {
+            for x in 0..640 {
+                let dir = DVec3::new((x as f64 - k.cx) / k.fx, (y as f64 - k.cy) / k.fy, 1.0);
+                img.data[y * 640 + x] = (n.dot(c) / n.dot(dir)).round() as u16;
+            }
+        }
+        let spread = |g: CropGeometry| {
+            let c = crop(&img, &k, &spec, g, 1.0, INPUT_SIZE).unwrap();
+            let v: Vec<f32> = c.data.iter().copied().filter(|v| !v.is_nan()).collect();
+            assert!(v.len() > 64 * 60, "{g:?}: {} measured", v.len());
+            v.iter().fold(0.0f32, |m, x| m.max(x.abs()))
+        };
+        let (tilt, planar) = (spread(CropGeometry::Tilt), spread(CropGeometry::Planar));
+        assert!(
+            tilt < 1.0,
+            "tilt crop of the facing plane reaches {tilt} mm"
+        );
+        assert!(
+            planar > 25.0,
+            "planar crop of the same plane only reaches {planar} mm"
+        );
+    }
+
+    #[test]
+    fn the_tilted_view_shifts_only_the_pitch() {
+        let k = Intrinsics::KINECT_V1;
+        for v in [20.0, 150.0, 240.0, 333.3, 470.0] {
+            let ray = CropSpec {
+                center_px: [500.0, v],
+                z_mm: 900.0,
+            }
+            .ray(&k);
+            // A head facing the camera centre along its ray's vertical part is frontal in view.
+            let beta = (ray[1]).atan().to_degrees();
+            for a in [[0.0, 0.0, 0.0], [-40.0, 60.0, 30.0], [55.0, -75.0, -50.0]] {
+                let g = CropGeometry::Tilt;
+                let view = g.to_view(ray, a);
+                let want = [a[0] + beta, a[1], a[2]];
+                for i in 0..3 {
+                    assert!(
+                        (view[i] - want[i]).abs() < 1e-9,
+                        "{v}: {a:?} -> {view:?}, want {want:?}"
+                    );
+                }
+                let back = g.to_camera(ray, view);
+                for i in 0..3 {
+                    assert!((back[i] - a[i]).abs() < 1e-9, "{back:?} {a:?}");
+                }
+                assert_eq!(CropGeometry::Planar.to_view(ray, a), a);
+            }
+        }
+    }
+
+    #[test]
     fn bad_spec_is_an_error() {
         let img = flat(10, 10, 500);
         let k = Intrinsics::KINECT_V1;
@@ -431,7 +727,7 @@ mod tests {
                 center_px: [5.0, 5.0],
                 z_mm: z,
             };
-            assert!(crop(&img, &k, &spec, 1.0, 8).is_err());
+            assert!(crop(&img, &k, &spec, CropGeometry::Planar, 1.0, 8).is_err());
         }
     }
 

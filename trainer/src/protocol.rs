@@ -251,6 +251,7 @@ mod tests {
             identity,
             angles,
             center_offset_mm: 0.0,
+            ray: [0.0; 2],
         }
     }
 

@@ -36,6 +36,7 @@ use crate::fasttrain::{Example, Sgd, Trainee};
 use crate::infer::{Engine, Params};
 use crate::model::{HeadPoseNet, HeadPoseNetConfig, PoseTarget};
 use crate::plot::{Panel, Series, save_panels};
+use crate::preprocess::CropGeometry;
 use crate::preprocess::INPUT_SIZE;
 
 /// How the squared errors of a batch are reduced.
@@ -304,7 +305,8 @@ fn augmented(store: &CropStore, idx: &[usize], aug: &AugmentConfig, seed: u64) -
         .collect()
 }
 
-/// Training targets of frames `idx`: the encoded pose ([`HeadPoseNetConfig::encode`]), or
+/// Training targets of frames `idx`: the encoded pose as the crop sees it
+/// ([`CropStore::view_angles`], [`HeadPoseNetConfig::encode`]), or
 /// the scaled Euler angles where the loss is taken on decoded angles
 /// ([`TrainConfig::loss_through_decode`]; [`HeadPoseNetConfig::angles_and_jacobian`]'s space).
 fn target_rows(store: &CropStore, idx: &[usize], cfg: &TrainConfig) -> Vec<[f32; 3]> {
@@ -312,7 +314,7 @@ fn target_rows(store: &CropStore, idx: &[usize], cfg: &TrainConfig) -> Vec<[f32;
     let through = cfg.loss_through_decode();
     idx.iter()
         .map(|&i| {
-            let a = store.meta[i].angles.map(f64::from);
+            let a = store.view_angles(i);
             if through {
                 a.map(|v| (v / scale) as f32)
             } else {
@@ -410,26 +412,22 @@ impl Learner {
         }
     }
 
-    /// Validation predictions (degrees) of frames `idx`.
+    /// Validation predictions (degrees, the camera's axes) of frames `idx`.
     fn predict(
         &self,
         cfg: &HeadPoseNetConfig,
         store: &CropStore,
         idx: &[usize],
     ) -> Result<Vec<[f64; 3]>> {
-        match self {
-            Learner::Fast { t, .. } => Ok(crate::eval::predict_frames_fast(
-                t.engine(),
-                cfg,
-                store,
-                idx,
-                false,
-                None,
-            )),
-            Learner::Burn { net, device, .. } => {
-                predict_frames(&net.valid(), cfg, store, idx, false, device, None)
+        let view = match self {
+            Learner::Fast { t, .. } => {
+                crate::eval::predict_frames_fast(t.engine(), cfg, store, idx, false, None)
             }
-        }
+            Learner::Burn { net, device, .. } => {
+                predict_frames(&net.valid(), cfg, store, idx, false, device, None)?
+            }
+        };
+        Ok(store.to_camera(idx, view))
     }
 
     /// The weights as a burn network (for saving).
@@ -503,7 +501,8 @@ impl Learner {
 }
 
 /// Predicted angles (degrees: pitch, yaw, roll) of frames `idx` without augmentation, of the
-/// mirrored inputs where `mirror` is set (the angles as predicted, not mapped back).
+/// mirrored inputs where `mirror` is set (the angles as predicted, in the crops' view frames
+/// and not mapped back: [`CropStore::to_camera`] does that).
 pub fn predict_frames(
     net: &HeadPoseNet,
     cfg: &HeadPoseNetConfig,
@@ -674,6 +673,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
         cfg.max_frames,
         opts.progress,
         opts.skip_corrupt,
+        cfg.model.crop_geometry(),
     )?;
     if opts.progress && !skipped.is_empty() {
         eprintln!("left out {} corrupt or missing frames:", skipped.len());
@@ -702,7 +702,14 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
         preprocessing: "crop w = fx R / Z, h = fy R / Z around the head centre pixel, R = 300 mm; \
                         depth - Z clipped to +-150 mm; 64x64 area average over measured pixels; \
                         mean 0 / variance 1 over measured pixels, holes = normalised +150 mm (far)"
-            .into(),
+            .to_string()
+            + match cfg.model.crop_geometry() {
+                CropGeometry::Planar => "",
+                CropGeometry::Tilt => {
+                    "; in a view camera turned about x to look at the head centre (depth along \
+                     its axis, labels in its axes: pitch shifted by the centre's elevation)"
+                }
+            },
         output_scale: match cfg.model.pose_target() {
             PoseTarget::Euler => format!(
                 "outputs are (pitch, yaw, roll) degrees / {} (project convention, fanelli)",

@@ -63,7 +63,7 @@ fn short_training_learns_and_resumes() {
 
     // Held-out identities only.
     let trained = load_trained(&run, BackendKind::Flex).unwrap();
-    let store = headpose_train::data::load(&[data], None, None, false).unwrap();
+    let store = headpose_train::data::load(&[data], None, None, false, Default::default()).unwrap();
     let val: Vec<usize> = (0..store.len())
         .filter(|&i| {
             outcome
@@ -79,6 +79,7 @@ fn short_training_learns_and_resumes() {
             .iter()
             .flat_map(|&i| store.wide[i * 6400..(i + 1) * 6400].to_vec())
             .collect(),
+        geometry: store.geometry,
     };
     let (report, _) = evaluate(&trained, &sub, false).unwrap();
     let ours = report.metrics.pitch.mean + report.metrics.yaw.mean + report.metrics.roll.mean;

@@ -193,7 +193,7 @@ fn short_training_on_wgpu_evaluates_alike_on_both_backends() {
             e.train_loss
         );
     }
-    let store = headpose_train::data::load(&[data], None, None, false).unwrap();
+    let store = headpose_train::data::load(&[data], None, None, false, Default::default()).unwrap();
     let n = store.len().min(24);
     let x: Vec<f32> = (0..n).flat_map(|i| store.input(i)).collect();
     let on_gpu = load_trained(&run, BackendKind::Wgpu).unwrap();

@@ -87,6 +87,7 @@ fn run(a: Args) -> Result<()> {
         a.max_frames,
         !a.quiet,
         a.skip_corrupt,
+        trained.config.crop_geometry(),
     )?;
     if !skipped.is_empty() {
         eprintln!("left out {} corrupt or missing frames:", skipped.len());

@@ -269,11 +269,12 @@ fn run(a: Args) -> Result<()> {
     let truth_euler = truth.as_ref().map(|t| t.euler());
 
     let (uv, spec) = crop_at(&k, center)?;
-    let input = preprocess::network_input(&depth, &k, &spec)?;
+    let geometry = trained.config.crop_geometry();
+    let input = preprocess::network_input(&depth, &k, &spec, geometry)?;
     let t0 = std::time::Instant::now();
     let y = trained.predict(input, 1)?[0];
     let ms = t0.elapsed().as_secs_f64() * 1e3;
-    let [pitch, yaw, roll] = trained.config.decode(y);
+    let [pitch, yaw, roll] = geometry.to_camera(spec.ray(&k), trained.config.decode(y));
     let e = EulerDeg::new(pitch, yaw, roll);
     let geodesic = truth
         .as_ref()

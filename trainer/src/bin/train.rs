@@ -9,6 +9,7 @@ use headpose_realdata::biwi::{self, BiwiDataset, validation_split};
 use headpose_train::data::{AugmentConfig, Source};
 use headpose_train::infer::Engine;
 use headpose_train::model::PoseTarget;
+use headpose_train::preprocess::CropGeometry;
 use headpose_train::train::{
     LossOn, LossReduction, LrSchedule, TrainOptions, TrainOutcome, init_model_config, train,
 };
@@ -82,6 +83,12 @@ struct Args {
     /// which near the frontal pose mean about the same for both.
     #[arg(long, value_enum, value_name = "TARGET")]
     target: Option<PoseTarget>,
+    /// Which camera the input is cropped in [default: planar, the paper's; or the --init run's]:
+    /// `tilt` turns a virtual camera about the camera's x axis to look at the head centre, so a
+    /// head high or low in the image is seen from the front, and labels the frame in its axes
+    /// (an exact pitch shift; predictions are turned back into the camera's axes).
+    #[arg(long, value_enum, value_name = "GEOMETRY")]
+    crop: Option<CropGeometry>,
     /// Take the loss on the outputs (the paper's) or on the Euler angles decoded from them:
     /// with --target rotation-vector, `angles` scores the smooth outputs on the per-angle metric
     /// (fast CPU engine only).
@@ -209,6 +216,9 @@ fn run(a: Args) -> Result<()> {
     }
     if let Some(t) = a.target {
         model.target = Some(t);
+    }
+    if let Some(c) = a.crop {
+        model.crop = Some(c);
     }
     let cfg = TrainConfig::new()
         .with_model(model)
