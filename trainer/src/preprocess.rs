@@ -580,28 +580,29 @@ mod tests {
         for (i, d) in img.data.iter_mut().enumerate() {
             *d = 900 + (i % 211) as u16;
         }
-        let spec = CropSpec {
-            center_px: [310.3, 250.7],
-            z_mm: 1000.0,
-        };
-        let wide = crop(
-            &img,
-            &k,
-            &spec,
-            CropGeometry::Planar,
-            WIDE_FACTOR,
-            WIDE_SIZE,
-        )
-        .unwrap();
-        let direct = crop(&img, &k, &spec, CropGeometry::Planar, 1.0, INPUT_SIZE).unwrap();
-        let win = center_window(&wide);
-        let same = win
-            .data
-            .iter()
-            .zip(&direct.data)
-            .filter(|(a, b)| (*a - *b).abs() < 1e-3)
-            .count();
-        assert!(same >= 64 * 64 * 99 / 100, "{same}");
+        for (geometry, center_px) in [
+            (CropGeometry::Planar, [310.3, 250.7]),
+            (CropGeometry::Tilt, [310.3, 250.7]),
+            (CropGeometry::Tilt, [200.6, 95.2]),
+        ] {
+            let spec = CropSpec {
+                center_px,
+                z_mm: 1000.0,
+            };
+            let wide = crop(&img, &k, &spec, geometry, WIDE_FACTOR, WIDE_SIZE).unwrap();
+            let direct = crop(&img, &k, &spec, geometry, 1.0, INPUT_SIZE).unwrap();
+            let win = center_window(&wide);
+            let same = win
+                .data
+                .iter()
+                .zip(&direct.data)
+                .filter(|(a, b)| (*a - *b).abs() < 1e-3)
+                .count();
+            assert!(
+                same >= 64 * 64 * 99 / 100,
+                "{geometry:?} {center_px:?}: {same}"
+            );
+        }
     }
 
     #[test]
