@@ -469,6 +469,10 @@ mod tests {
         }
     }
 
+    fn wide_crop(img: &DepthImage, k: &Intrinsics, spec: &CropSpec, g: CropGeometry) -> Crop {
+        crop(img, k, spec, g, WIDE_FACTOR, WIDE_SIZE).unwrap()
+    }
+
     #[test]
     fn box_size_follows_r_and_z_and_is_centred() {
         let k = Intrinsics::KINECT_V1;
@@ -545,15 +549,7 @@ mod tests {
             center_px: [320.0, 240.0],
             z_mm: 1000.0,
         };
-        let wide = crop(
-            &img,
-            &k,
-            &spec,
-            CropGeometry::Planar,
-            WIDE_FACTOR,
-            WIDE_SIZE,
-        )
-        .unwrap();
+        let wide = wide_crop(&img, &k, &spec, CropGeometry::Planar);
         assert!(wide.data[0].is_nan());
         let x = normalise(&center_window(&wide));
         assert_eq!(x.len(), 64 * 64);
@@ -589,7 +585,7 @@ mod tests {
                 center_px,
                 z_mm: 1000.0,
             };
-            let wide = crop(&img, &k, &spec, geometry, WIDE_FACTOR, WIDE_SIZE).unwrap();
+            let wide = wide_crop(&img, &k, &spec, geometry);
             let direct = crop(&img, &k, &spec, geometry, 1.0, INPUT_SIZE).unwrap();
             let win = center_window(&wide);
             let same = win
@@ -623,18 +619,10 @@ mod tests {
                 center_px,
                 z_mm: 1000.0,
             };
-            let planar = crop(
-                &img,
-                &k,
-                &spec,
-                CropGeometry::Planar,
-                WIDE_FACTOR,
-                WIDE_SIZE,
-            );
+            let planar = wide_crop(&img, &k, &spec, CropGeometry::Planar);
             let view = crop_in_view(&img, &k, &spec, &DMat3::IDENTITY, WIDE_FACTOR, WIDE_SIZE);
             let same = |a: f32, b: f32| (a.is_nan() && b.is_nan()) || (a - b).abs() < 1e-3;
             let n = planar
-                .unwrap()
                 .data
                 .iter()
                 .zip(&view.data)
