@@ -793,6 +793,39 @@ mod tests {
     }
 
     #[test]
+    fn the_crop_cache_round_trips_and_rejects_a_truncated_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("crops.bin");
+        let meta: Vec<FrameMeta> = (0..3)
+            .map(|i| FrameMeta {
+                dataset: 0,
+                id: 10 + i,
+                identity: 7,
+                angles: [i as f32, -2.5, 33.0],
+                center_offset_mm: f32::NAN,
+                ray: [0.1 * i as f32, -0.25],
+            })
+            .collect();
+        let wide: Vec<u16> = (0..3 * WIDE_PIXELS).map(|v| (v % 65_000) as u16).collect();
+        write_cache(&path, &meta, &wide).unwrap();
+        let (m, w) = read_cache(&path).unwrap().unwrap();
+        assert_eq!(w, wide);
+        for (a, b) in m.iter().zip(&meta) {
+            assert_eq!(
+                (a.id, a.identity, a.angles, a.ray),
+                (b.id, b.identity, b.angles, b.ray)
+            );
+            assert!(a.center_offset_mm.is_nan());
+        }
+        let bytes = std::fs::read(&path).unwrap();
+        std::fs::write(&path, &bytes[..bytes.len() - 1]).unwrap();
+        assert!(
+            read_cache(&path).unwrap().is_none(),
+            "a truncated cache is rebuilt"
+        );
+    }
+
+    #[test]
     fn split_never_shares_an_identity() {
         let meta: Vec<FrameMeta> = (0..100)
             .map(|i| FrameMeta {

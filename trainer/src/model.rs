@@ -432,7 +432,7 @@ mod tests {
     }
 
     #[test]
-    fn a_model_json_without_target_is_the_papers_euler_output() {
+    fn a_model_json_without_target_or_crop_is_the_papers_euler_output_on_its_crop() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("model.json");
         std::fs::write(
@@ -443,7 +443,14 @@ mod tests {
         .unwrap();
         let cfg = HeadPoseNetConfig::load(&path).unwrap();
         assert_eq!(cfg.pose_target(), PoseTarget::Euler);
+        assert_eq!(cfg.crop_geometry(), CropGeometry::Planar);
         assert_eq!(cfg, HeadPoseNetConfig::new());
+        // And the tilted crop round-trips by name.
+        let tilt = HeadPoseNetConfig::new().with_crop(Some(CropGeometry::Tilt));
+        tilt.save(&path).unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert!(text.contains(r#""crop": "tilt""#), "{text}");
+        assert_eq!(HeadPoseNetConfig::load(&path).unwrap(), tilt);
     }
 
     #[test]
