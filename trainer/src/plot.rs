@@ -53,11 +53,12 @@ pub fn line(img: &mut RgbImage, a: (f64, f64), b: (f64, f64), c: Rgb<u8>, thick:
     }
 }
 
-pub fn rect(img: &mut RgbImage, x0: f64, y0: f64, x1: f64, y1: f64, c: Rgb<u8>, thick: i64) {
-    line(img, (x0, y0), (x1, y0), c, thick);
-    line(img, (x1, y0), (x1, y1), c, thick);
-    line(img, (x1, y1), (x0, y1), c, thick);
-    line(img, (x0, y1), (x0, y0), c, thick);
+/// A closed outline through `corners`, in order.
+pub fn polygon(img: &mut RgbImage, corners: &[[f64; 2]], c: Rgb<u8>, thick: i64) {
+    for (i, a) in corners.iter().enumerate() {
+        let b = corners[(i + 1) % corners.len()];
+        line(img, (a[0], a[1]), (b[0], b[1]), c, thick);
+    }
 }
 
 pub fn fill(img: &mut RgbImage, x0: i64, y0: i64, x1: i64, y1: i64, c: Rgb<u8>) {

@@ -236,6 +236,60 @@ pub fn crop(
     Ok(Crop { size, data })
 }
 
+/// The crop box in normalised view-image coordinates: top-left `x0, y0`, its side, and the
+/// head centre's view depth (the paper's `w = fx R / Z` over `fx`, with `Z` the view's).
+struct ViewBox {
+    x0: f64,
+    y0: f64,
+    side: f64,
+    z: f64,
+}
+
+fn view_box(k: &Intrinsics, spec: &CropSpec, view: &DMat3, factor: f64) -> ViewBox {
+    let ray = spec.ray(k);
+    let centre = view.transpose() * (DVec3::new(ray[0], ray[1], 1.0) * spec.z_mm);
+    let z = centre.z;
+    let side = R_MM / z * factor;
+    ViewBox {
+        x0: centre.x / z - side / 2.0,
+        y0: centre.y / z - side / 2.0,
+        side,
+        z,
+    }
+}
+
+/// Camera pixel of the view-image point `(a, b)` (normalised coordinates).
+fn view_to_pixel(k: &Intrinsics, view: &DMat3, a: f64, b: f64) -> (f64, f64) {
+    let d = *view * DVec3::new(a, b, 1.0);
+    (k.fx * d.x / d.z + k.cx, k.fy * d.y / d.z + k.cy)
+}
+
+fn view_box_corners(k: &Intrinsics, spec: &CropSpec, view: &DMat3, factor: f64) -> [[f64; 2]; 4] {
+    let b = view_box(k, spec, view, factor);
+    let s = b.side;
+    [(0.0, 0.0), (s, 0.0), (s, s), (0.0, s)].map(|(da, db)| {
+        let (u, v) = view_to_pixel(k, view, b.x0 + da, b.y0 + db);
+        [u, v]
+    })
+}
+
+/// The crop's outline in the camera image, pixels, clockwise from the top left: the paper's box,
+/// or under another geometry the view box's image (a quadrilateral), for overlays.
+pub fn crop_outline(k: &Intrinsics, spec: &CropSpec, geometry: CropGeometry) -> [[f64; 2]; 4] {
+    match geometry {
+        CropGeometry::Planar => {
+            let b = crop_box(spec, k, 1.0);
+            [
+                [b.x0, b.y0],
+                [b.x0 + b.w, b.y0],
+                [b.x0 + b.w, b.y0 + b.h],
+                [b.x0, b.y0 + b.h],
+            ]
+        }
+        g => view_box_corners(k, spec, &g.view_rotation(spec.ray(k)), 1.0),
+    }
+}
+
 /// [`crop`] in a virtual camera of the same centre and focal lengths turned by `view` (view
 /// frame to camera frame): its box is the paper's around the head centre's projection in the
 /// view image with the centre's view depth as `Z`, and its values are depths along the view's
@@ -252,22 +306,13 @@ pub fn crop_in_view(
     size: usize,
 ) -> Crop {
     let to_view = view.transpose();
-    let ray = spec.ray(k);
-    let centre = to_view * (DVec3::new(ray[0], ray[1], 1.0) * spec.z_mm);
-    let z = centre.z;
-    // Box in normalised view-image coordinates (the paper's w = fx R / Z over fx).
-    let (cx, cy) = (centre.x / z, centre.y / z);
-    let (sw, sh) = (R_MM / z * factor, R_MM / z * factor);
-    let (x0, y0) = (cx - sw / 2.0, cy - sh / 2.0);
+    let ViewBox { x0, y0, side, z } = view_box(k, spec, view, factor);
+    let (sw, sh) = (side, side);
     let (iw, ih) = (depth.width as i64, depth.height as i64);
-    let to_pixel = |a: f64, b: f64| {
-        let d = *view * DVec3::new(a, b, 1.0);
-        (k.fx * d.x / d.z + k.cx, k.fy * d.y / d.z + k.cy)
-    };
+    let to_pixel = |a: f64, b: f64| view_to_pixel(k, view, a, b);
     // The box's image in the camera: a quadrilateral, inside the hull of its corners' images.
     let (mut u_lo, mut u_hi, mut v_lo, mut v_hi) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-    for (a, b) in [(x0, y0), (x0 + sw, y0), (x0, y0 + sh), (x0 + sw, y0 + sh)] {
-        let (u, v) = to_pixel(a, b);
+    for [u, v] in view_box_corners(k, spec, view, factor) {
         (u_lo, u_hi, v_lo, v_hi) = (u_lo.min(u), u_hi.max(u), v_lo.min(v), v_hi.max(v));
     }
     let clip = |v: f64, n: i64| (v.clamp(-1.0, n as f64) as i64).clamp(0, n);
@@ -675,6 +720,34 @@ mod tests {
             planar > 25.0,
             "planar crop of the same plane only reaches {planar} mm"
         );
+    }
+
+    #[test]
+    fn the_crop_outline_is_the_box_or_the_tilted_views_trapezoid() {
+        let k = Intrinsics::KINECT_V1;
+        let at = |v: f64| CropSpec {
+            center_px: [400.0, v],
+            z_mm: 900.0,
+        };
+        let planar = crop_outline(&k, &at(k.cy), CropGeometry::Planar);
+        let b = crop_box(&at(k.cy), &k, 1.0);
+        assert_eq!(planar[0], [b.x0, b.y0]);
+        assert_eq!(planar[2], [b.x0 + b.w, b.y0 + b.h]);
+        for (p, t) in planar
+            .iter()
+            .zip(crop_outline(&k, &at(k.cy), CropGeometry::Tilt))
+        {
+            assert!(
+                (p[0] - t[0]).abs() < 1e-9 && (p[1] - t[1]).abs() < 1e-9,
+                "{p:?} {t:?}"
+            );
+        }
+        // High in the image the tilted view's box images as a trapezoid around the centre.
+        let t = crop_outline(&k, &at(60.0), CropGeometry::Tilt);
+        let (top, bottom) = (t[1][0] - t[0][0], t[2][0] - t[3][0]);
+        assert!((top - bottom).abs() > 1.0, "{t:?}");
+        let mid = (t[0][1] + t[3][1]) / 2.0;
+        assert!((mid - 60.0).abs() < 10.0, "{t:?}");
     }
 
     #[test]

@@ -9,8 +9,8 @@ use glam::DVec3;
 use headpose_core::{CameraPreset, Convention, DepthImage, EulerDeg, HeadPose};
 use headpose_train::eval::{default_engine, load_trained_with};
 use headpose_train::infer::{self, Engine};
-use headpose_train::plot::{COLORS, line, rect, text};
-use headpose_train::preprocess::{self, CropSpec};
+use headpose_train::plot::{COLORS, line, polygon, text};
+use headpose_train::preprocess::{self, CropGeometry, CropSpec};
 use headpose_train::{BackendKind, HeadPoseNetConfig};
 use image::{Rgb, RgbImage};
 
@@ -293,6 +293,7 @@ fn run(a: Args) -> Result<()> {
         &depth,
         &k,
         &spec,
+        geometry,
         &HeadPose::from_euler(e, center),
         &e,
         &overlay,
@@ -355,6 +356,7 @@ fn draw_overlay(
     depth: &DepthImage,
     k: &headpose_core::Intrinsics,
     spec: &CropSpec,
+    geometry: CropGeometry,
     pose: &HeadPose,
     e: &EulerDeg,
     path: &std::path::Path,
@@ -374,16 +376,9 @@ fn draw_overlay(
             Rgb([g, g, g]),
         );
     }
-    let b = preprocess::crop_box(spec, k, 1.0);
-    rect(
-        &mut img,
-        b.x0,
-        b.y0,
-        b.x0 + b.w,
-        b.y0 + b.h,
-        Rgb([255, 200, 0]),
-        2,
-    );
+    // The crop's outline: the paper's box, or the tilted view's (a trapezoid in the image).
+    let outline = preprocess::crop_outline(k, spec, geometry);
+    polygon(&mut img, &outline, Rgb([255, 200, 0]), 2);
     let c = pose.center;
     let o = (spec.center_px[0], spec.center_px[1]);
     // Head x (subject's left), y (chin), and the face direction (-z), 100 mm long.
