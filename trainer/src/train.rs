@@ -36,8 +36,7 @@ use crate::fasttrain::{Example, Sgd, Trainee};
 use crate::infer::{Engine, Params};
 use crate::model::{HeadPoseNet, HeadPoseNetConfig, PoseTarget};
 use crate::plot::{Panel, Series, save_panels};
-use crate::preprocess::CropGeometry;
-use crate::preprocess::INPUT_SIZE;
+use crate::preprocess::{CropGeometry, INPUT_SIZE};
 
 /// How the squared errors of a batch are reduced.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
