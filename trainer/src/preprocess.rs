@@ -57,10 +57,8 @@ pub struct CropSpec {
 impl CropSpec {
     /// The head centre's ray in normalised image coordinates, `((u - cx) / fx, (v - cy) / fy)`.
     pub fn ray(&self, k: &Intrinsics) -> [f64; 2] {
-        [
-            (self.center_px[0] - k.cx) / k.fx,
-            (self.center_px[1] - k.cy) / k.fy,
-        ]
+        let p = k.backproject(self.center_px[0], self.center_px[1], 1.0);
+        [p.x, p.y]
     }
 }
 
@@ -92,24 +90,25 @@ impl CropGeometry {
     /// A pose in the camera's axes (pitch, yaw, roll, degrees, project convention) as the
     /// crop's view frame sees it: what the network regresses.
     pub fn to_view(self, ray: [f64; 2], angles: [f64; 3]) -> [f64; 3] {
-        if self == CropGeometry::Planar {
-            return angles;
-        }
-        let c = Convention::PROJECT;
-        let m = self.view_rotation(ray).transpose()
-            * c.to_matrix(EulerDeg::new(angles[0], angles[1], angles[2]));
-        c.from_matrix(&m).as_array()
+        self.turned(ray, angles, true)
     }
 
     /// Inverse of [`CropGeometry::to_view`]: a pose predicted in the view frame, in the
     /// camera's axes.
     pub fn to_camera(self, ray: [f64; 2], angles: [f64; 3]) -> [f64; 3] {
+        self.turned(ray, angles, false)
+    }
+
+    /// `angles` turned by the view rotation (`inverse`: by its transpose); the paper's crop
+    /// returns them untouched, bit for bit.
+    fn turned(self, ray: [f64; 2], angles: [f64; 3], inverse: bool) -> [f64; 3] {
         if self == CropGeometry::Planar {
             return angles;
         }
+        let r = self.view_rotation(ray);
+        let r = if inverse { r.transpose() } else { r };
         let c = Convention::PROJECT;
-        let m =
-            self.view_rotation(ray) * c.to_matrix(EulerDeg::new(angles[0], angles[1], angles[2]));
+        let m = r * c.to_matrix(EulerDeg::new(angles[0], angles[1], angles[2]));
         c.from_matrix(&m).as_array()
     }
 }
@@ -246,8 +245,8 @@ struct ViewBox {
 }
 
 fn view_box(k: &Intrinsics, spec: &CropSpec, view: &DMat3, factor: f64) -> ViewBox {
-    let ray = spec.ray(k);
-    let centre = view.transpose() * (DVec3::new(ray[0], ray[1], 1.0) * spec.z_mm);
+    let [u, v] = spec.center_px;
+    let centre = view.transpose() * k.backproject(u, v, spec.z_mm);
     let z = centre.z;
     let side = R_MM / z * factor;
     ViewBox {
@@ -258,19 +257,18 @@ fn view_box(k: &Intrinsics, spec: &CropSpec, view: &DMat3, factor: f64) -> ViewB
     }
 }
 
-/// Camera pixel of the view-image point `(a, b)` (normalised coordinates).
-fn view_to_pixel(k: &Intrinsics, view: &DMat3, a: f64, b: f64) -> (f64, f64) {
-    let d = *view * DVec3::new(a, b, 1.0);
-    (k.fx * d.x / d.z + k.cx, k.fy * d.y / d.z + k.cy)
+/// Camera pixel of the view-image point `(a, b)` (normalised coordinates); `None` behind the
+/// camera.
+fn view_to_pixel(k: &Intrinsics, view: &DMat3, a: f64, b: f64) -> Option<[f64; 2]> {
+    k.project(*view * DVec3::new(a, b, 1.0)).map(|p| [p.x, p.y])
 }
 
-fn view_box_corners(k: &Intrinsics, spec: &CropSpec, view: &DMat3, factor: f64) -> [[f64; 2]; 4] {
-    let b = view_box(k, spec, view, factor);
+/// The camera pixels of a view box's corners, clockwise from the top left (NaN behind the
+/// camera, which no head in front of it gives).
+fn view_box_corners(k: &Intrinsics, view: &DMat3, b: &ViewBox) -> [[f64; 2]; 4] {
     let s = b.side;
-    [(0.0, 0.0), (s, 0.0), (s, s), (0.0, s)].map(|(da, db)| {
-        let (u, v) = view_to_pixel(k, view, b.x0 + da, b.y0 + db);
-        [u, v]
-    })
+    [(0.0, 0.0), (s, 0.0), (s, s), (0.0, s)]
+        .map(|(da, db)| view_to_pixel(k, view, b.x0 + da, b.y0 + db).unwrap_or([f64::NAN; 2]))
 }
 
 /// The crop's outline in the camera image, pixels, clockwise from the top left: the paper's box,
@@ -286,7 +284,10 @@ pub fn crop_outline(k: &Intrinsics, spec: &CropSpec, geometry: CropGeometry) -> 
                 [b.x0, b.y0 + b.h],
             ]
         }
-        g => view_box_corners(k, spec, &g.view_rotation(spec.ray(k)), 1.0),
+        g => {
+            let view = g.view_rotation(spec.ray(k));
+            view_box_corners(k, &view, &view_box(k, spec, &view, 1.0))
+        }
     }
 }
 
@@ -306,33 +307,32 @@ pub fn crop_in_view(
     size: usize,
 ) -> Crop {
     let to_view = view.transpose();
-    let ViewBox { x0, y0, side, z } = view_box(k, spec, view, factor);
-    let (sw, sh) = (side, side);
+    let vb = view_box(k, spec, view, factor);
+    let ViewBox { x0, y0, side, z } = vb;
     let (iw, ih) = (depth.width as i64, depth.height as i64);
-    let to_pixel = |a: f64, b: f64| view_to_pixel(k, view, a, b);
     // The box's image in the camera: a quadrilateral, inside the hull of its corners' images.
     let (mut u_lo, mut u_hi, mut v_lo, mut v_hi) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-    for [u, v] in view_box_corners(k, spec, view, factor) {
+    for [u, v] in view_box_corners(k, view, &vb) {
         (u_lo, u_hi, v_lo, v_hi) = (u_lo.min(u), u_hi.max(u), v_lo.min(v), v_hi.max(v));
     }
     let clip = |v: f64, n: i64| (v.clamp(-1.0, n as f64) as i64).clamp(0, n);
     let (px_lo, px_hi) = (clip(u_lo.floor(), iw), clip(u_hi.ceil() + 1.0, iw));
     let (py_lo, py_hi) = (clip(v_lo.floor(), ih), clip(v_hi.ceil() + 1.0, ih));
-    let value = |d: u16, dir: DVec3| -> f32 {
-        ((to_view * (dir * d as f64)).z - z)
+    // Depth along the view's axis of camera pixel (x, y) measured at d, relative to the centre.
+    let value = |x: i64, y: i64, d: u16| -> f32 {
+        ((to_view * k.backproject(x as f64, y as f64, d as f64)).z - z)
             .clamp(-DEPTH_HALF_RANGE_MM as f64, DEPTH_HALF_RANGE_MM as f64) as f32
     };
     let n = size * size;
     let (mut sum, mut count, mut covered) = (vec![0.0f64; n], vec![0u32; n], vec![false; n]);
     for y in py_lo..py_hi {
         for x in px_lo..px_hi {
-            let dir = DVec3::new((x as f64 - k.cx) / k.fx, (y as f64 - k.cy) / k.fy, 1.0);
-            let q = to_view * dir;
+            let q = to_view * k.backproject(x as f64, y as f64, 1.0);
             if q.z <= 0.0 {
                 continue;
             }
-            let ox = ((q.x / q.z - x0) / sw * size as f64).floor();
-            let oy = ((q.y / q.z - y0) / sh * size as f64).floor();
+            let ox = ((q.x / q.z - x0) / side * size as f64).floor();
+            let oy = ((q.y / q.z - y0) / side * size as f64).floor();
             if ox < 0.0 || oy < 0.0 || ox >= size as f64 || oy >= size as f64 {
                 continue;
             }
@@ -340,7 +340,7 @@ pub fn crop_in_view(
             covered[o] = true;
             let d = depth.data[(y * iw + x) as usize];
             if d > 0 {
-                sum[o] += value(d, dir) as f64;
+                sum[o] += value(x, y, d) as f64;
                 count[o] += 1;
             }
         }
@@ -352,16 +352,16 @@ pub fn crop_in_view(
             if count[o] > 0 {
                 data[o] = (sum[o] / count[o] as f64) as f32;
             } else if !covered[o] {
-                let a = x0 + (ox as f64 + 0.5) * sw / size as f64;
-                let b = y0 + (oy as f64 + 0.5) * sh / size as f64;
-                let (u, v) = to_pixel(a, b);
+                let a = x0 + (ox as f64 + 0.5) * side / size as f64;
+                let b = y0 + (oy as f64 + 0.5) * side / size as f64;
+                let Some([u, v]) = view_to_pixel(k, view, a, b) else {
+                    continue;
+                };
                 let (u, v) = (u.round() as i64, v.round() as i64);
                 if (0..iw).contains(&u) && (0..ih).contains(&v) {
                     let d = depth.data[(v * iw + u) as usize];
                     if d > 0 {
-                        let dir =
-                            DVec3::new((u as f64 - k.cx) / k.fx, (v as f64 - k.cy) / k.fy, 1.0);
-                        data[o] = value(d, dir);
+                        data[o] = value(u, v, d);
                     }
                 }
             }
@@ -759,8 +759,8 @@ mod tests {
                 z_mm: 900.0,
             }
             .ray(&k);
-            // A head facing the camera centre along its ray's vertical part is frontal in view.
-            let beta = (ray[1]).atan().to_degrees();
+            // The view is turned about x by the centre's elevation: pitch moves by that much.
+            let beta = ray[1].atan().to_degrees();
             for a in [[0.0, 0.0, 0.0], [-40.0, 60.0, 30.0], [55.0, -75.0, -50.0]] {
                 let g = CropGeometry::Tilt;
                 let view = g.to_view(ray, a);
