@@ -271,9 +271,26 @@ fn a_wider_network_trains_restarts_onto_the_rotation_vector_and_evaluates() {
     );
     let mut warm_args = vec!["--synthetic", "--data", s(&data), "--init", s(&run)];
     warm_args.extend(["--out", s(&warm), "--epochs", "1", "--quiet"]);
-    warm_args.extend(["--target", "rotation-vector", "--crop", "tilt"]);
+    warm_args.extend([
+        "--target",
+        "rotation-vector",
+        "--crop",
+        "tilt",
+        "--huber",
+        "2",
+    ]);
     ok("train", &warm_args);
     assert_eq!(model(&warm)["filters"], 12);
+    let tc: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(warm.join("train.json")).unwrap()).unwrap();
+    assert_eq!(tc["huber_deg"], 2.0, "{tc}");
+    let tc: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(run.join("train.json")).unwrap()).unwrap();
+    assert_eq!(
+        tc["huber_deg"],
+        serde_json::Value::Null,
+        "the paper's squared error"
+    );
     assert_eq!(
         model(&run)["target"],
         serde_json::Value::Null,
@@ -287,20 +304,8 @@ fn a_wider_network_trains_restarts_onto_the_rotation_vector_and_evaluates() {
         "the paper's crop"
     );
     // eval and predict both turn the tilted view's pose back into the camera's axes: on the
-    // frame highest or lowest in the image (where the turn is largest) they agree.
-    let ev = tmp.path().join("ev");
-    ok(
-        "eval",
-        &[
-            "--model",
-            s(&warm),
-            "--data",
-            s(&data),
-            "--out",
-            s(&ev),
-            "--quiet",
-        ],
-    );
+    // frame highest or lowest in the image (where the turn is largest) they agree, with one
+    // crop and with --center-average's nine (each turned back with its own ray).
     let ds = Dataset::open(&data).unwrap();
     let k = &ds.labels[0].intrinsics;
     let l = ds
@@ -318,30 +323,67 @@ fn a_wider_network_trains_restarts_onto_the_rotation_vector_and_evaluates() {
         "frame {} at {elevation} degrees",
         l.id
     );
-    let csv = std::fs::read_to_string(ev.join("predictions.csv")).unwrap();
-    let row: Vec<f64> = csv
-        .lines()
-        .find(|r| r.split(',').next() == Some(&l.id.to_string()))
-        .unwrap_or_else(|| panic!("frame {} not in {csv}", l.id))
-        .split(',')
-        .skip(5)
-        .map(|v| v.parse().unwrap())
-        .collect();
     let c = format!("{},{},{}", l.center_mm[0], l.center_mm[1], l.center_mm[2]);
-    let mut pa = vec!["--model", s(&warm), "--depth"];
     let depth = ds.depth_path(l);
-    pa.extend([s(&depth), "--center", &c, "--json"]);
-    let overlay = tmp.path().join("o.png");
-    pa.extend(["--overlay", s(&overlay)]);
-    let out = ok("predict", &pa);
-    let pred: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    let eval_row = |extra: &[&str]| -> (Vec<f64>, serde_json::Value) {
+        let ev = tmp.path().join(format!("ev{}", extra.join("")));
+        let mut ea = vec!["--model", s(&warm), "--data", s(&data), "--out", s(&ev)];
+        ea.extend(["--quiet"].iter().chain(extra));
+        ok("eval", &ea);
+        let csv = std::fs::read_to_string(ev.join("predictions.csv")).unwrap();
+        let row: Vec<f64> = csv
+            .lines()
+            .find(|r| r.split(',').next() == Some(&l.id.to_string()))
+            .unwrap_or_else(|| panic!("frame {} not in {csv}", l.id))
+            .split(',')
+            .skip(5)
+            .map(|v| v.parse().unwrap())
+            .collect();
+        let report = std::fs::read(ev.join("report.json")).unwrap();
+        (row, serde_json::from_slice(&report).unwrap())
+    };
+    let predict = |extra: &[&str]| -> Vec<f64> {
+        let overlay = tmp.path().join("o.png");
+        let mut pa = vec!["--model", s(&warm), "--depth", s(&depth), "--center", &c];
+        pa.extend(["--json", "--overlay", s(&overlay)].iter().chain(extra));
+        let out = ok("predict", &pa);
+        let pred: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+        ["pitch", "yaw", "roll"]
+            .iter()
+            .map(|key| pred[key].as_f64().unwrap())
+            .collect()
+    };
+    let (row, _) = eval_row(&[]);
+    let nine = ["--center-average", "2.5"];
+    let (row9, report9) = eval_row(&nine);
+    let (p, p9) = (predict(&[]), predict(&nine));
     for (i, key) in ["pitch", "yaw", "roll"].iter().enumerate() {
-        let p = pred[key].as_f64().unwrap();
         assert!(
-            (p - row[i]).abs() < 0.01,
-            "{key}: predict {p}, eval {}",
+            (p[i] - row[i]).abs() < 0.01,
+            "{key}: predict {}, eval {}",
+            p[i],
             row[i]
         );
+        assert!(
+            (p9[i] - row9[i]).abs() < 0.01,
+            "{key}, --center-average: predict {}, eval {}",
+            p9[i],
+            row9[i]
+        );
+    }
+    assert_ne!(row9, row, "nine crops predicted what one did");
+    let offsets = report9["crop_offsets_mm"].as_array().unwrap();
+    assert_eq!(offsets.len(), 9, "{report9}");
+    assert_eq!(offsets[0], serde_json::json!([0.0, 0.0, 0.0]), "{report9}");
+    // A centre offset of zero is the labelled centre, another one moves the crop; bad ones
+    // are refused by name.
+    assert_eq!(eval_row(&["--center-offset", "0,0,0"]).0, row);
+    assert_ne!(eval_row(&["--center-offset", "-4,0,0"]).0, row);
+    for bad in [&["--center-offset", "1,2"][..], &["--center-average", "-1"]] {
+        let mut ea = vec!["--model", s(&warm), "--data", s(&data), "--quiet"];
+        ea.extend(bad);
+        let err = fails("eval", &ea);
+        assert!(err.contains(bad[0]), "{err}");
     }
     // The loss on decoded angles has no burn autodiff path: refused before any file is written.
     let burn = tmp.path().join("burn");
@@ -356,6 +398,19 @@ fn a_wider_network_trains_restarts_onto_the_rotation_vector_and_evaluates() {
     refused.extend(["--target", "rotation-vector", "--loss-on", "angles"]);
     let err = fails("train", &[&refused[..], &["--engine", "burn"]].concat());
     assert!(err.contains("fast CPU engine"), "{err}");
+    assert!(!burn.exists(), "a refused run left {}", burn.display());
+    // So has Huber's penalty; and its width must be a positive number of degrees.
+    let plain = &refused[..6];
+    let err = fails(
+        "train",
+        &[plain, &["--huber", "1", "--engine", "burn"]].concat(),
+    );
+    assert!(
+        err.contains("--huber") && err.contains("fast CPU engine"),
+        "{err}"
+    );
+    let err = fails("train", &[plain, &["--huber", "0"]].concat());
+    assert!(err.contains("--huber"), "{err}");
     assert!(!burn.exists(), "a refused run left {}", burn.display());
     let other = tmp.path().join("other");
     let mut bad = vec!["--synthetic", "--data", s(&data), "--init", s(&run)];

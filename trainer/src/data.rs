@@ -363,13 +363,27 @@ pub fn load(
         show_progress,
         false,
         geometry,
+        [0.0; 3],
     )?
     .0)
 }
 
+/// A label whose head centre, where its crop goes, is moved by `offset_mm` (camera axes;
+/// [`CropSpec::moved`]); the pose is unchanged. `None` if the centre would be behind the camera.
+pub fn moved_label(label: &FrameLabel, offset_mm: [f64; 3]) -> Option<FrameLabel> {
+    let spec = label_spec(label).moved(&label.intrinsics, offset_mm)?;
+    let mut l = label.clone();
+    l.center_px = spec.center_px;
+    for (c, o) in l.center_mm.iter_mut().zip(offset_mm) {
+        *c += o;
+    }
+    Some(l)
+}
+
 /// Load sources (generated folders or real datasets) as [`load`] does. With `skip_corrupt`,
 /// frames whose files are missing or corrupt are left out and returned with the reason;
-/// otherwise the first one is the error.
+/// otherwise the first one is the error. Every crop is centred `center_offset_mm` (camera
+/// axes) away from the labelled head centre ([`moved_label`]; zero: at it).
 pub fn load_sources(
     sources: &[Source],
     cache_dir: Option<&Path>,
@@ -377,6 +391,7 @@ pub fn load_sources(
     show_progress: bool,
     skip_corrupt: bool,
     geometry: CropGeometry,
+    center_offset_mm: [f64; 3],
 ) -> Result<(CropStore, Vec<Skipped>)> {
     if sources.is_empty() {
         bail!("no dataset given");
@@ -397,7 +412,21 @@ pub fn load_sources(
         if opened.labels.is_empty() {
             bail!("dataset {} has no labelled frames", src.root().display());
         }
-        let labels = subsample(&opened.labels, max_frames);
+        let mut labels = subsample(&opened.labels, max_frames);
+        if center_offset_mm != [0.0; 3] {
+            labels = labels
+                .iter()
+                .map(|l| {
+                    moved_label(l, center_offset_mm).with_context(|| {
+                        format!(
+                            "frame {}: the head centre moved by {center_offset_mm:?} mm is \
+                             behind the camera",
+                            l.id
+                        )
+                    })
+                })
+                .collect::<Result<_>>()?;
+        }
         let key = cache_key(&labels, geometry)?;
         let cache_file = cache_dir.map(|c| c.join(format!("crops-{key:016x}.bin")));
         let (meta, wide) = match cache_file.as_deref().map(read_cache) {

@@ -444,41 +444,71 @@ pub struct Report {
     /// The mean error about the head's own axes over every frame.
     #[serde(default)]
     pub head_axes: Option<HeadAxes>,
+    /// Where the crops were centred, as offsets (mm, camera axes) from each labelled head
+    /// centre; with several, each prediction is their mean (`--center-average`). Empty in
+    /// reports written before it: the centre itself.
+    #[serde(default)]
+    pub crop_offsets_mm: Vec<[f64; 3]>,
 }
 
-/// Evaluate a trained network on every frame of `store`.
+/// Evaluate a trained network on every frame of `stores[0]`. Further stores hold the same
+/// frames cropped elsewhere (`--center-average`): each prediction is then the mean of the
+/// frame's predictions in all of them, each turned into the camera's axes first.
 pub fn evaluate(
     t: &Trained,
-    store: &CropStore,
+    stores: &[CropStore],
     show_progress: bool,
 ) -> Result<(Report, Vec<[f64; 3]>)> {
+    let Some(store) = stores.first() else {
+        bail!("nothing to evaluate");
+    };
+    for (i, s) in stores.iter().enumerate().skip(1) {
+        let same = s.len() == store.len()
+            && s.meta
+                .iter()
+                .zip(&store.meta)
+                .all(|(a, b)| (a.dataset, a.id) == (b.dataset, b.id));
+        if !same {
+            bail!(
+                "the crops of centre offset {i} hold other frames than the centred ones \
+                 (frames left out as corrupt in one but not the other?)"
+            );
+        }
+    }
     let idx: Vec<usize> = (0..store.len()).collect();
-    let passes = if t.mirror_average { 2 } else { 1 };
+    let passes = if t.mirror_average { 2 } else { 1 } * stores.len();
     let pb = if show_progress {
         indicatif::ProgressBar::new((passes * idx.len()) as u64)
     } else {
         indicatif::ProgressBar::hidden()
     };
     let t0 = std::time::Instant::now();
-    let predict = |mirror: bool| match &t.fast {
-        Some(f) => Ok(predict_frames_fast(
-            f,
-            &t.config,
-            store,
-            &idx,
-            mirror,
-            Some(&pb),
-        )),
-        None => train::predict_frames(&t.net, &t.config, store, &idx, mirror, &t.device, Some(&pb)),
-    };
-    let mut pred = predict(false)?;
-    if t.mirror_average {
-        // In the view frame, whose mirror is the crop's.
-        for (p, m) in pred.iter_mut().zip(predict(true)?) {
-            *p = mirror_mean(*p, m);
+    let mut pred = vec![[0.0f64; 3]; idx.len()];
+    for s in stores {
+        let predict = |mirror: bool| match &t.fast {
+            Some(f) => Ok(predict_frames_fast(
+                f,
+                &t.config,
+                s,
+                &idx,
+                mirror,
+                Some(&pb),
+            )),
+            None => train::predict_frames(&t.net, &t.config, s, &idx, mirror, &t.device, Some(&pb)),
+        };
+        let mut view = predict(false)?;
+        if t.mirror_average {
+            // In the view frame, whose mirror is the crop's.
+            for (p, m) in view.iter_mut().zip(predict(true)?) {
+                *p = mirror_mean(*p, m);
+            }
+        }
+        for (p, c) in pred.iter_mut().zip(s.to_camera(&idx, view)) {
+            for k in 0..3 {
+                p[k] += c[k] / stores.len() as f64;
+            }
         }
     }
-    let pred = store.to_camera(&idx, pred);
     let fps = idx.len() as f64 / t0.elapsed().as_secs_f64();
     pb.finish_and_clear();
     let truth: Vec<[f64; 3]> = store
@@ -505,6 +535,7 @@ pub fn evaluate(
             per_person: per_person(&store.meta, &pred, &truth),
             by_yaw: yaw_bands(&pred, &truth),
             head_axes: Some(HeadAxes::of(&pred, &truth)),
+            crop_offsets_mm: vec![[0.0; 3]],
         },
         pred,
     ))

@@ -100,6 +100,43 @@ pub struct StepLoss {
     pub total: f64,
 }
 
+/// The penalty on each residual component of every loss term (`L_cnn1`, `L_cnn2`, `L_siam`).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub enum Penalty {
+    /// `d^2`, the paper's.
+    #[default]
+    Squared,
+    /// Huber's: `d^2` while `|d| <= delta`, then `2 delta |d| - delta^2` (the same value and
+    /// slope at `delta`): each frame's pull is capped at that of an error of `delta`, so the
+    /// fit leans towards the per-angle absolute error (the metric) rather than the squared one.
+    Huber { delta: f32 },
+}
+
+impl Penalty {
+    pub fn value(self, d: f32) -> f64 {
+        let d = d as f64;
+        match self {
+            Penalty::Squared => d * d,
+            Penalty::Huber { delta } => {
+                let delta = delta as f64;
+                if d.abs() <= delta {
+                    d * d
+                } else {
+                    2.0 * delta * d.abs() - delta * delta
+                }
+            }
+        }
+    }
+
+    /// `d value / d d`.
+    pub fn slope(self, d: f32) -> f32 {
+        match self {
+            Penalty::Squared => 2.0 * d,
+            Penalty::Huber { delta } => 2.0 * d.clamp(-delta, delta),
+        }
+    }
+}
+
 /// A map of the three outputs to the loss's space and its Jacobian
 /// ([`Trainee::gradients_through`]).
 pub type Head<'a> = dyn Fn([f32; 3]) -> ([f32; 3], [[f32; 3]; 3]) + Sync + 'a;
@@ -187,19 +224,21 @@ impl Trainee {
         b: Option<&[Example<'_>]>,
         scale: f32,
     ) -> (Params, StepLoss) {
-        self.gradients_through(a, b, scale, None)
+        self.gradients_through(a, b, scale, None, Penalty::Squared)
     }
 
     /// [`Trainee::gradients`] with the losses taken on `head(f(x))` instead of the outputs
     /// `f(x)`: `head` gives the loss-space value and its Jacobian `J[k][m] = d value_k / d f_m`
     /// ([`crate::model::HeadPoseNetConfig::angles_and_jacobian`]), the targets are in that
-    /// space, and the gradient goes back through `J^T`. `None` is the identity.
+    /// space, and the gradient goes back through `J^T`. `None` is the identity. `penalty` is
+    /// applied to every residual component.
     pub fn gradients_through(
         &self,
         a: &[Example<'_>],
         b: Option<&[Example<'_>]>,
         scale: f32,
         head: Option<&Head<'_>>,
+        penalty: Penalty,
     ) -> (Params, StepLoss) {
         let through = |f: [f32; 3]| match head {
             None => (f, None),
@@ -231,8 +270,8 @@ impl Trainee {
                         let d1: [f32; 3] = std::array::from_fn(|k| f1[k] - y1[k]);
                         match b {
                             None => {
-                                loss += d1.iter().map(|d| (d * d) as f64).sum::<f64>();
-                                let g1 = back(j1, d1.map(|d| 2.0 * scale * d));
+                                loss += d1.iter().map(|&d| penalty.value(d)).sum::<f64>();
+                                let g1 = back(j1, d1.map(|d| scale * penalty.slope(d)));
                                 self.backward(t1, w, g1, &mut g);
                             }
                             Some(b) => {
@@ -242,10 +281,19 @@ impl Trainee {
                                 // L_siam's residual: (f1 - f2) - (y1 - y2).
                                 let ds: [f32; 3] = std::array::from_fn(|k| d1[k] - d2[k]);
                                 loss += (0..3)
-                                    .map(|k| (d1[k] * d1[k] + d2[k] * d2[k] + ds[k] * ds[k]) as f64)
+                                    .map(|k| {
+                                        penalty.value(d1[k])
+                                            + penalty.value(d2[k])
+                                            + penalty.value(ds[k])
+                                    })
                                     .sum::<f64>();
-                                let g1 = std::array::from_fn(|k| 2.0 * scale * (d1[k] + ds[k]));
-                                let g2 = std::array::from_fn(|k| 2.0 * scale * (d2[k] - ds[k]));
+                                let (s1, s2, ss) = (
+                                    d1.map(|d| penalty.slope(d)),
+                                    d2.map(|d| penalty.slope(d)),
+                                    ds.map(|d| penalty.slope(d)),
+                                );
+                                let g1 = std::array::from_fn(|k| scale * (s1[k] + ss[k]));
+                                let g2 = std::array::from_fn(|k| scale * (s2[k] - ss[k]));
                                 let (g1, g2) = (back(j1, g1), back(j2, g2));
                                 self.backward(t1, w, g1, &mut g);
                                 self.backward(t2, w, g2, &mut g);
@@ -892,7 +940,7 @@ mod tests {
         };
         for siamese in [false, true] {
             let (b, bh) = (siamese.then_some(&ex[4..]), siamese.then_some(&eh[4..]));
-            let (g, l) = t.gradients_through(&ex[..4], b, 0.25, Some(&double));
+            let (g, l) = t.gradients_through(&ex[..4], b, 0.25, Some(&double), Penalty::Squared);
             let (gh, lh) = t.gradients(&eh[..4], bh, 0.25);
             assert!(
                 (l.total - 4.0 * lh.total).abs() < 1e-4 * l.total,
@@ -903,6 +951,82 @@ mod tests {
                 .for_each(|v| v.iter_mut().for_each(|c| *c *= 4.0));
             assert!(max_rel_diff(&g, &want) < 1e-5, "siamese {siamese}");
         }
+    }
+
+    #[test]
+    fn huber_penalty_is_continuous_and_its_slope_is_its_derivative() {
+        let p = Penalty::Huber { delta: 0.05 };
+        for d in [-0.3f32, -0.05, -0.02, 0.0, 0.01, 0.05, 0.049, 0.051, 0.4] {
+            let h = 1e-3f32;
+            let num = (p.value(d + h) - p.value(d - h)) / (2.0 * h as f64);
+            assert!(
+                (num - p.slope(d) as f64).abs() < 1e-3,
+                "{d}: {num} {}",
+                p.slope(d)
+            );
+            // Never above the squared penalty, equal to it inside delta.
+            assert!(p.value(d) <= Penalty::Squared.value(d) + 1e-12);
+            if d.abs() <= 0.05 {
+                assert_eq!(p.value(d), Penalty::Squared.value(d));
+            }
+        }
+        assert!((p.value(0.05 + 1e-6) - p.value(0.05)).abs() < 1e-6);
+    }
+
+    #[test]
+    fn huber_gradients_are_those_of_the_clamped_residuals() {
+        // Single loss: Huber's slope at residual d is the squared loss's at clamp(d), so its
+        // gradient is the squared loss's on targets f - clamp(f - y).
+        let (t, device) = paper_trainee(21);
+        let n = 8;
+        let x = random_inputs(n, &device);
+        let y = targets(n);
+        let delta = 0.05f32;
+        let (mut tape, mut work) = (Tape::default(), Work::default());
+        let moved: Vec<[f32; 3]> = x
+            .chunks(4096)
+            .zip(&y)
+            .map(|(xi, yi)| {
+                let f = t.forward(xi, &mut tape, &mut work);
+                std::array::from_fn(|k| f[k] - (f[k] - yi[k]).clamp(-delta, delta))
+            })
+            .collect();
+        let ex: Vec<Example<'_>> = x.chunks(4096).zip(y.iter().copied()).collect();
+        let em: Vec<Example<'_>> = x.chunks(4096).zip(moved.iter().copied()).collect();
+        let clamped = moved
+            .iter()
+            .zip(&y)
+            .any(|(m, y)| (0..3).any(|k| m[k] != y[k]));
+        assert!(
+            clamped,
+            "no residual beyond delta: the test would not test anything"
+        );
+        let (g, l) = t.gradients_through(&ex, None, 0.5, None, Penalty::Huber { delta });
+        let (gm, _) = t.gradients(&em, None, 0.5);
+        assert!(max_rel_diff(&g, &gm) < 1e-5);
+        let (_, ls) = t.gradients(&ex, None, 0.5);
+        assert!(l.total < ls.total, "{l:?} {ls:?}");
+        // Siamese: the reported loss is the penalty summed over all three terms.
+        let (_, l2) = t.gradients_through(
+            &ex[..4],
+            Some(&ex[4..]),
+            0.5,
+            None,
+            Penalty::Huber { delta },
+        );
+        let f: Vec<[f32; 3]> = x
+            .chunks(4096)
+            .map(|xi| t.forward(xi, &mut tape, &mut work))
+            .collect();
+        let p = Penalty::Huber { delta };
+        let want: f64 = (0..4)
+            .flat_map(|i| (0..3).map(move |k| (i, k)))
+            .map(|(i, k)| {
+                let (d1, d2) = (f[i][k] - y[i][k], f[i + 4][k] - y[i + 4][k]);
+                p.value(d1) + p.value(d2) + p.value(d1 - d2)
+            })
+            .sum();
+        assert!((l2.total - want).abs() < 1e-4 * want, "{} {want}", l2.total);
     }
 
     #[test]

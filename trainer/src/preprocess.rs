@@ -60,6 +60,36 @@ impl CropSpec {
         let p = k.backproject(self.center_px[0], self.center_px[1], 1.0);
         [p.x, p.y]
     }
+
+    /// The crop centred `offset_mm` (camera axes) away from this one's head centre: where the
+    /// crop goes when the centre is known only that well (`eval --center-offset`), or one of
+    /// [`center_grid`]'s crops. `None` if the moved centre is behind the camera.
+    pub fn moved(&self, k: &Intrinsics, offset_mm: [f64; 3]) -> Option<CropSpec> {
+        let p = k.backproject(self.center_px[0], self.center_px[1], self.z_mm)
+            + DVec3::from_array(offset_mm);
+        let uv = k.project(p)?;
+        Some(CropSpec {
+            center_px: [uv.x, uv.y],
+            z_mm: p.z,
+        })
+    }
+}
+
+/// The head-centre offsets of `--center-average STEP`: the centre itself first, then the other
+/// eight points of the 3 x 3 grid at `-STEP, 0, +STEP` mm in the camera's x and y. A network
+/// trained on exactly centred crops reads part of the pose from where the face lies in the
+/// crop, so each moved crop gives a slightly biased prediction, and the biases of opposite
+/// moves cancel in the mean (measured in the trainer README, session 24).
+pub fn center_grid(step_mm: f64) -> Vec<[f64; 3]> {
+    let mut g = vec![[0.0; 3]];
+    for dy in [-1.0, 0.0, 1.0] {
+        for dx in [-1.0, 0.0, 1.0] {
+            if (dx, dy) != (0.0, 0.0) {
+                g.push([dx * step_mm, dy * step_mm, 0.0]);
+            }
+        }
+    }
+    g
 }
 
 /// Which camera the crop is taken in, and so which axes the network's pose is relative to.
@@ -516,6 +546,51 @@ mod tests {
 
     fn wide_crop(img: &DepthImage, k: &Intrinsics, spec: &CropSpec, g: CropGeometry) -> Crop {
         crop(img, k, spec, g, WIDE_FACTOR, WIDE_SIZE).unwrap()
+    }
+
+    #[test]
+    fn a_moved_crop_centre_is_the_offset_point_seen_by_the_camera() {
+        let k = Intrinsics::KINECT_V1;
+        let spec = CropSpec {
+            center_px: [300.5, 210.25],
+            z_mm: 950.0,
+        };
+        assert_eq!(spec.moved(&k, [0.0; 3]).unwrap(), spec);
+        // 2 mm along x at 950 mm is fx * 2 / 950 pixels to the right, nothing else.
+        let m = spec.moved(&k, [2.0, 0.0, 0.0]).unwrap();
+        assert!((m.center_px[0] - spec.center_px[0] - k.fx * 2.0 / 950.0).abs() < 1e-9);
+        assert!((m.center_px[1] - spec.center_px[1]).abs() < 1e-9);
+        assert_eq!(m.z_mm, 950.0);
+        // Any offset: the new centre seen back in 3D is the old one plus the offset.
+        let o = [-3.0, 4.5, 50.0];
+        let z = spec.moved(&k, o).unwrap();
+        let (p, q) = (
+            k.backproject(spec.center_px[0], spec.center_px[1], spec.z_mm),
+            k.backproject(z.center_px[0], z.center_px[1], z.z_mm),
+        );
+        assert!((q - p - DVec3::from_array(o)).length() < 1e-9, "{p} {q}");
+        assert_eq!(z.z_mm, 1000.0);
+        assert!(
+            spec.moved(&k, [0.0, 0.0, -2000.0]).is_none(),
+            "behind the camera"
+        );
+    }
+
+    #[test]
+    fn the_center_grid_is_the_centre_then_eight_distinct_moves() {
+        let g = center_grid(2.5);
+        assert_eq!(g.len(), 9);
+        assert_eq!(g[0], [0.0; 3]);
+        for (i, a) in g.iter().enumerate() {
+            assert_eq!(a[2], 0.0);
+            assert!(a[0].abs() <= 2.5 && a[1].abs() <= 2.5);
+            for b in &g[i + 1..] {
+                assert_ne!(a, b);
+            }
+        }
+        // Symmetric: opposite moves cancel.
+        let sum = g.iter().fold([0.0; 2], |s, o| [s[0] + o[0], s[1] + o[1]]);
+        assert_eq!(sum, [0.0; 2]);
     }
 
     #[test]

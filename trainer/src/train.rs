@@ -118,6 +118,10 @@ pub struct TrainConfig {
     /// Where the loss is taken; absent (as in every train.json written before it existed) is
     /// [`LossOn::Outputs`].
     pub loss_on: Option<LossOn>,
+    /// Huber's penalty on every residual component instead of the square, quadratic up to this
+    /// many degrees and linear beyond ([`crate::fasttrain::Penalty::Huber`]; fast CPU engine
+    /// only); absent (every train.json written before it) is the paper's squared error.
+    pub huber_deg: Option<f64>,
 }
 
 impl TrainConfig {
@@ -126,6 +130,16 @@ impl TrainConfig {
     pub fn loss_through_decode(&self) -> bool {
         self.loss_on.unwrap_or_default() == LossOn::Angles
             && self.model.pose_target() != PoseTarget::Euler
+    }
+
+    /// The penalty on each residual, in the outputs' units (degrees / the angle scale).
+    pub fn penalty(&self) -> crate::fasttrain::Penalty {
+        match self.huber_deg {
+            None => crate::fasttrain::Penalty::Squared,
+            Some(d) => crate::fasttrain::Penalty::Huber {
+                delta: (d / self.model.angle_scale_deg) as f32,
+            },
+        }
     }
 
     /// Learning rate at training progress `t` in [0, 1].
@@ -169,6 +183,11 @@ impl TrainConfig {
         }
         if !(0.0..=180.0).contains(&self.min_pair_diff_deg) {
             bail!("--min-pair-diff must be between 0 and 180 degrees");
+        }
+        if let Some(d) = self.huber_deg
+            && !(d.is_finite() && d > 0.0)
+        {
+            bail!("--huber must be a positive number of degrees (got {d})");
         }
         Ok(())
     }
@@ -377,7 +396,8 @@ impl Learner {
                 let head = |y: [f32; 3]| cfg.model.angles_and_jacobian(y);
                 let head: Option<&crate::fasttrain::Head<'_>> =
                     cfg.loss_through_decode().then_some(&head);
-                let (g, loss) = t.gradients_through(&e1, e2.as_deref(), loss_scale, head);
+                let (g, loss) =
+                    t.gradients_through(&e1, e2.as_deref(), loss_scale, head, cfg.penalty());
                 check(loss.total)?;
                 t.step(sgd, lr as f32, g, velocity);
                 Ok(())
@@ -603,6 +623,9 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
              (--backend flex, --engine fast)"
         );
     }
+    if engine == Engine::Burn && cfg.huber_deg.is_some() {
+        bail!("--huber runs on the fast CPU engine only (--backend flex, --engine fast)");
+    }
     if opts.progress {
         eprintln!(
             "backend: {}; training engine: {}",
@@ -673,6 +696,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
         opts.progress,
         opts.skip_corrupt,
         cfg.model.crop_geometry(),
+        [0.0; 3],
     )?;
     if opts.progress && !skipped.is_empty() {
         eprintln!("left out {} corrupt or missing frames:", skipped.len());

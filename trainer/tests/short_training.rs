@@ -81,7 +81,7 @@ fn short_training_learns_and_resumes() {
             .collect(),
         geometry: store.geometry,
     };
-    let (report, _) = evaluate(&trained, &sub, false).unwrap();
+    let (report, _) = evaluate(&trained, std::slice::from_ref(&sub), false).unwrap();
     let ours = report.metrics.pitch.mean + report.metrics.yaw.mean + report.metrics.roll.mean;
     let b = &report.mean_pose_baseline;
     let base = b.pitch.mean + b.yaw.mean + b.roll.mean;
@@ -99,7 +99,7 @@ fn short_training_learns_and_resumes() {
     let symmetric: Vec<f32> = x.iter().zip(&m).map(|(a, b)| 0.5 * (a + b)).collect();
     let y = trained.predict(symmetric, 1).unwrap()[0];
     assert_eq!((y[1], y[2]), (0.0, 0.0), "symmetric input predicted {y:?}");
-    let (mirrored, pred) = evaluate(&trained, &sub, false).unwrap();
+    let (mirrored, pred) = evaluate(&trained, std::slice::from_ref(&sub), false).unwrap();
     assert!(mirrored.mirror_average);
     let y = trained.predict(x, 1).unwrap()[0];
     let want = trained.config.decode(y);

@@ -3,11 +3,12 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 use clap::Parser;
 use headpose_train::BackendKind;
 use headpose_train::data::Source;
 use headpose_train::eval::{evaluate, load_trained, plot_errors, table};
+use headpose_train::preprocess;
 use headpose_train::protocol::{self, EvalDataset};
 
 /// Evaluate a trained run: MAE ± std per angle (pitch, roll, yaw), geodesic error, share of
@@ -44,6 +45,15 @@ struct Args {
     /// augmentation: twice the cost, not in the paper).
     #[arg(long)]
     mirror_average: bool,
+    /// Average the predictions of nine crops whose centres lie on a 3 x 3 grid MM apart in the
+    /// camera's x and y around the head centre (test-time augmentation: nine times the cost,
+    /// not in the paper). 2.5 mm, half an input pixel, is what was measured.
+    #[arg(long, value_name = "MM", allow_hyphen_values = true)]
+    center_average: Option<f64>,
+    /// Centre every crop X,Y,Z mm (camera axes) away from the labelled head centre: how much the
+    /// error grows when the centre is known only that well (scripts/center_sensitivity.py).
+    #[arg(long, value_name = "X,Y,Z", allow_hyphen_values = true)]
+    center_offset: Option<String>,
     #[arg(long, value_enum, default_value_t = BackendKind::Flex)]
     backend: BackendKind,
     #[arg(long)]
@@ -81,21 +91,40 @@ fn run(a: Args) -> Result<()> {
         .out
         .unwrap_or_else(|| run_dir.join(format!("eval-{name}")));
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-    let (store, skipped) = headpose_train::data::load_sources(
-        &sources,
-        Some(&run_dir.join("data")),
-        a.max_frames,
-        !a.quiet,
-        a.skip_corrupt,
-        trained.config.crop_geometry(),
-    )?;
-    if !skipped.is_empty() {
-        eprintln!("left out {} corrupt or missing frames:", skipped.len());
-        for s in skipped.iter().take(10) {
-            eprintln!("  {}: {}", s.path.display(), s.reason);
+    let base = match &a.center_offset {
+        None => [0.0; 3],
+        Some(s) => parse_offset(s)?,
+    };
+    let offsets: Vec<[f64; 3]> = match a.center_average {
+        None => vec![base],
+        Some(step) if step.is_finite() && step > 0.0 => preprocess::center_grid(step)
+            .into_iter()
+            .map(|o| std::array::from_fn(|k| o[k] + base[k]))
+            .collect(),
+        Some(step) => bail!("--center-average must be a positive number of mm (got {step})"),
+    };
+    let mut stores = Vec::with_capacity(offsets.len());
+    for (i, &offset) in offsets.iter().enumerate() {
+        let (store, skipped) = headpose_train::data::load_sources(
+            &sources,
+            Some(&run_dir.join("data")),
+            a.max_frames,
+            !a.quiet,
+            a.skip_corrupt,
+            trained.config.crop_geometry(),
+            offset,
+        )?;
+        if i == 0 && !skipped.is_empty() {
+            eprintln!("left out {} corrupt or missing frames:", skipped.len());
+            for s in skipped.iter().take(10) {
+                eprintln!("  {}: {}", s.path.display(), s.reason);
+            }
         }
+        stores.push(store);
     }
-    let (mut report, pred) = evaluate(&trained, &store, !a.quiet)?;
+    let (mut report, pred) = evaluate(&trained, &stores, !a.quiet)?;
+    report.crop_offsets_mm = offsets;
+    let store = &stores[0];
     report.model = a.model.clone();
     let truth: Vec<[f64; 3]> = store
         .meta
@@ -178,6 +207,18 @@ fn run(a: Args) -> Result<()> {
         100.0 * m.share_under_10,
         100.0 * m.share_under_15
     );
+    if report.crop_offsets_mm != [[0.0; 3]] {
+        println!(
+            "crops centred at {} offset(s) from the labelled head centre (mm, camera axes): {}",
+            report.crop_offsets_mm.len(),
+            report
+                .crop_offsets_mm
+                .iter()
+                .map(|o| format!("({:+.1}, {:+.1}, {:+.1})", o[0], o[1], o[2]))
+                .collect::<Vec<_>>()
+                .join(" ")
+        );
+    }
     if let Some(b) = &report.per_person {
         println!(
             "per person ({} persons): mean |bias| pitch {:.2} roll {:.2} yaw {:.2}; MAE without it {:.2} / {:.2} / {:.2}; mean signed error {:+.2} / {:+.2} / {:+.2} degrees",
@@ -231,6 +272,19 @@ fn run(a: Args) -> Result<()> {
         out.display()
     );
     Ok(())
+}
+
+/// `--center-offset X,Y,Z`: three finite numbers, mm.
+fn parse_offset(s: &str) -> Result<[f64; 3]> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|p| p.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| anyhow::anyhow!("--center-offset `{s}`: expected X,Y,Z in mm"))?;
+    match v[..] {
+        [x, y, z] if v.iter().all(|c| c.is_finite()) => Ok([x, y, z]),
+        _ => bail!("--center-offset `{s}`: expected three finite numbers X,Y,Z in mm"),
+    }
 }
 
 fn main() -> ExitCode {

@@ -61,6 +61,11 @@ struct Args {
     /// augmentation: twice the cost, not in the paper).
     #[arg(long)]
     mirror_average: bool,
+    /// Average the predictions of nine crops whose centres lie on a 3 x 3 grid MM apart in the
+    /// camera's x and y around the head centre (test-time augmentation: nine times the cost,
+    /// not in the paper; see `eval --center-average`).
+    #[arg(long, value_name = "MM", allow_hyphen_values = true)]
+    center_average: Option<f64>,
     /// Measure instead of predicting: fast engine vs burn on --backend, batch 1 (this thread),
     /// batch 64 (the rayon pool: set RAYON_NUM_THREADS) and end to end (crop + normalise +
     /// forward), medians of N repetitions. With --json one JSON object, else a table and
@@ -270,11 +275,30 @@ fn run(a: Args) -> Result<()> {
 
     let (uv, spec) = crop_at(&k, center)?;
     let geometry = trained.config.crop_geometry();
-    let input = preprocess::network_input(&depth, &k, &spec, geometry)?;
+    let offsets = match a.center_average {
+        None => vec![[0.0; 3]],
+        Some(step) if step.is_finite() && step > 0.0 => preprocess::center_grid(step),
+        Some(step) => bail!("--center-average must be a positive number of mm (got {step})"),
+    };
+    let mut specs = Vec::with_capacity(offsets.len());
+    let mut input = Vec::new();
+    for o in &offsets {
+        let (_, s) = crop_at(&k, center + DVec3::from_array(*o))?;
+        input.extend(preprocess::network_input(&depth, &k, &s, geometry)?);
+        specs.push(s);
+    }
     let t0 = std::time::Instant::now();
-    let y = trained.predict(input, 1)?[0];
+    let ys = trained.predict(input, specs.len())?;
     let ms = t0.elapsed().as_secs_f64() * 1e3;
-    let [pitch, yaw, roll] = geometry.to_camera(spec.ray(&k), trained.config.decode(y));
+    // Each crop's prediction in the camera's axes, then their mean.
+    let mut angles = [0.0f64; 3];
+    for (s, y) in specs.iter().zip(&ys) {
+        let c = geometry.to_camera(s.ray(&k), trained.config.decode(*y));
+        for i in 0..3 {
+            angles[i] += c[i] / specs.len() as f64;
+        }
+    }
+    let [pitch, yaw, roll] = angles;
     let e = EulerDeg::new(pitch, yaw, roll);
     let geodesic = truth
         .as_ref()
@@ -307,6 +331,7 @@ fn run(a: Args) -> Result<()> {
                 "center_mm": center.to_array(), "center_px": [uv.x, uv.y],
                 "overlay": overlay, "inference_ms": ms, "engine": engine.name(),
                 "mirror_average": trained.mirror_average,
+                "crop_offsets_mm": offsets,
                 "backend": a.backend.describe(&trained.device),
                 "truth": truth_euler.map(|t| serde_json::json!({
                     "pitch": t.pitch, "yaw": t.yaw, "roll": t.roll,

@@ -94,6 +94,11 @@ struct Args {
     /// (fast CPU engine only).
     #[arg(long, value_enum, default_value_t = LossOn::Outputs)]
     loss_on: LossOn,
+    /// Huber's penalty instead of the paper's squared error on every residual (L_cnn1, L_cnn2
+    /// and L_siam alike): quadratic up to DEG degrees, linear beyond, so frames with large
+    /// errors pull no harder than one DEG off (fast CPU engine only).
+    #[arg(long, value_name = "DEG")]
+    huber: Option<f64>,
     #[arg(long, default_value_t = 42)]
     seed: u64,
     /// Use at most N frames of each dataset folder (evenly spaced).
@@ -236,7 +241,8 @@ fn run(a: Args) -> Result<()> {
         .with_grad_clip_norm((a.grad_clip > 0.0).then_some(a.grad_clip))
         .with_max_frames(a.max_frames)
         // The default stays absent in train.json, so runs written before the flag still resume.
-        .with_loss_on((a.loss_on != LossOn::Outputs).then_some(a.loss_on));
+        .with_loss_on((a.loss_on != LossOn::Outputs).then_some(a.loss_on))
+        .with_huber_deg(a.huber);
     let base = TrainOptions {
         out: a.out.clone(),
         backend: a.backend,
