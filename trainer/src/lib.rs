@@ -12,11 +12,13 @@
 //! - [`fasttrain`]: the CPU training engine on the same layout (hand-written backward, SGD);
 //! - [`eval`]: metrics (MAE +- std, geodesic error, shares under 5/10/15 degrees), plots, Table 1;
 //! - [`synth`]: a tiny analytic dataset writer for tests;
-//! - [`backend`]: `flex`, or `wgpu` / `tch` behind Cargo features.
+//! - [`backend`]: `flex`, or `wgpu` / `tch` behind Cargo features;
+//! - [`args`]: command-line values shared by the binaries.
 //!
 //! Output scale: the network predicts (pitch, yaw, roll) / 90 degrees, project Euler
 //! convention (`headpose_core::Convention::PROJECT`).
 
+pub mod args;
 pub mod backend;
 pub mod data;
 pub mod eval;

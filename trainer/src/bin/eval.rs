@@ -93,7 +93,7 @@ fn run(a: Args) -> Result<()> {
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let base = match &a.center_offset {
         None => [0.0; 3],
-        Some(s) => parse_offset(s)?,
+        Some(s) => headpose_train::args::numbers::<3>(s, "--center-offset")?,
     };
     let offsets: Vec<[f64; 3]> = match a.center_average {
         None => vec![base],
@@ -272,19 +272,6 @@ fn run(a: Args) -> Result<()> {
         out.display()
     );
     Ok(())
-}
-
-/// `--center-offset X,Y,Z`: three finite numbers, mm.
-fn parse_offset(s: &str) -> Result<[f64; 3]> {
-    let v: Vec<f64> = s
-        .split(',')
-        .map(|p| p.trim().parse::<f64>())
-        .collect::<Result<_, _>>()
-        .map_err(|_| anyhow::anyhow!("--center-offset `{s}`: expected X,Y,Z in mm"))?;
-    match v[..] {
-        [x, y, z] if v.iter().all(|c| c.is_finite()) => Ok([x, y, z]),
-        _ => bail!("--center-offset `{s}`: expected three finite numbers X,Y,Z in mm"),
-    }
 }
 
 fn main() -> ExitCode {

@@ -74,18 +74,6 @@ struct Args {
     bench: Option<usize>,
 }
 
-fn numbers(s: &str, n: usize, what: &str) -> Result<Vec<f64>> {
-    let v: Vec<f64> = s
-        .split(',')
-        .map(|p| p.trim().parse::<f64>())
-        .collect::<Result<_, _>>()
-        .map_err(|_| anyhow::anyhow!("{what} `{s}`: expected {n} comma-separated numbers"))?;
-    if v.len() != n || v.iter().any(|x| !x.is_finite()) {
-        bail!("{what} `{s}`: expected {n} comma-separated finite numbers");
-    }
-    Ok(v)
-}
-
 fn read_depth(path: &std::path::Path, camera: &CameraPreset) -> Result<DepthImage> {
     let k = camera.intrinsics();
     let depth = DepthImage::read_png(path)?;
@@ -201,14 +189,14 @@ fn head_center(
 ) -> Result<DVec3> {
     Ok(match (&a.center, &a.center_px) {
         (Some(c), _) => {
-            let v = numbers(c, 3, "--center")?;
+            let v = headpose_train::args::numbers::<3>(c, "--center")?;
             if v[2] <= 0.0 {
                 bail!("--center: Z must be positive (millimetres in front of the camera)");
             }
             DVec3::new(v[0], v[1], v[2])
         }
         (None, Some(c)) => {
-            let v = numbers(c, 2, "--center-px")?;
+            let v = headpose_train::args::numbers::<2>(c, "--center-px")?;
             let d = preprocess::median_depth_around(depth, v[0], v[1], 5).with_context(|| {
                 format!(
                     "no depth measured around pixel ({}, {}): give --center X,Y,Z",
