@@ -50,6 +50,9 @@ pub struct CropStore {
     pub wide: Vec<u16>,
     /// The camera every crop was taken in.
     pub geometry: CropGeometry,
+    /// How far from each labelled head centre every crop was centred (mm, camera axes;
+    /// [`moved_label`]).
+    pub center_offset_mm: [f64; 3],
 }
 
 impl CropStore {
@@ -398,6 +401,7 @@ pub fn load_sources(
     }
     let mut store = CropStore {
         geometry,
+        center_offset_mm,
         ..CropStore::default()
     };
     let mut skipped = Vec::new();

@@ -445,8 +445,8 @@ pub struct Report {
     #[serde(default)]
     pub head_axes: Option<HeadAxes>,
     /// Where the crops were centred, as offsets (mm, camera axes) from each labelled head
-    /// centre; with several, each prediction is their mean (`--center-average`). Empty in
-    /// reports written before it: the centre itself.
+    /// centre ([`CropStore::center_offset_mm`]); with several, each prediction is their mean
+    /// (`--center-average`). Empty in reports written before it: the centre itself.
     #[serde(default)]
     pub crop_offsets_mm: Vec<[f64; 3]>,
 }
@@ -535,7 +535,7 @@ pub fn evaluate(
             per_person: per_person(&store.meta, &pred, &truth),
             by_yaw: yaw_bands(&pred, &truth),
             head_axes: Some(HeadAxes::of(&pred, &truth)),
-            crop_offsets_mm: vec![[0.0; 3]],
+            crop_offsets_mm: stores.iter().map(|s| s.center_offset_mm).collect(),
         },
         pred,
     ))

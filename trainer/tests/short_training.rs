@@ -80,6 +80,7 @@ fn short_training_learns_and_resumes() {
             .flat_map(|&i| store.wide[i * 6400..(i + 1) * 6400].to_vec())
             .collect(),
         geometry: store.geometry,
+        center_offset_mm: store.center_offset_mm,
     };
     let (report, _) = evaluate(&trained, std::slice::from_ref(&sub), false).unwrap();
     let ours = report.metrics.pitch.mean + report.metrics.yaw.mean + report.metrics.roll.mean;

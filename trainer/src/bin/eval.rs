@@ -123,7 +123,6 @@ fn run(a: Args) -> Result<()> {
         stores.push(store);
     }
     let (mut report, pred) = evaluate(&trained, &stores, !a.quiet)?;
-    report.crop_offsets_mm = offsets;
     let store = &stores[0];
     report.model = a.model.clone();
     let truth: Vec<[f64; 3]> = store
