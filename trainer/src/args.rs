@@ -2,6 +2,8 @@
 
 use anyhow::{Result, bail};
 
+use crate::preprocess;
+
 /// `N` comma-separated finite numbers, such as `--center X,Y,Z`; the error names the flag
 /// (`what`) and the value given.
 pub fn numbers<const N: usize>(s: &str, what: &str) -> Result<[f64; N]> {
@@ -13,6 +15,19 @@ pub fn numbers<const N: usize>(s: &str, what: &str) -> Result<[f64; N]> {
     match <[f64; N]>::try_from(v) {
         Ok(a) if a.iter().all(|x| x.is_finite()) => Ok(a),
         _ => bail!("{what} `{s}`: expected {N} comma-separated finite numbers"),
+    }
+}
+
+/// The crop-centre offsets (mm, camera axes) to predict at: `base` alone, or with
+/// `--center-average STEP` the [`preprocess::center_grid`] of that step around it.
+pub fn center_offsets(step_mm: Option<f64>, base: [f64; 3]) -> Result<Vec<[f64; 3]>> {
+    match step_mm {
+        None => Ok(vec![base]),
+        Some(step) if step.is_finite() && step > 0.0 => Ok(preprocess::center_grid(step)
+            .into_iter()
+            .map(|o| std::array::from_fn(|k| o[k] + base[k]))
+            .collect()),
+        Some(step) => bail!("--center-average must be a positive number of mm (got {step})"),
     }
 }
 
@@ -30,6 +45,20 @@ mod tests {
         for bad in ["1,2", "1,2,3,4", "1,a,3", "1,inf,3", "", "1,,3"] {
             let e = numbers::<3>(bad, "--center").unwrap_err().to_string();
             assert!(e.contains("--center") && e.contains('3'), "{bad}: {e}");
+        }
+    }
+
+    #[test]
+    fn center_offsets_are_the_base_or_the_grid_around_it() {
+        let base = [1.0, -2.0, 3.0];
+        assert_eq!(center_offsets(None, base).unwrap(), vec![base]);
+        let g = center_offsets(Some(2.5), base).unwrap();
+        assert_eq!(g.len(), 9);
+        assert_eq!(g[0], base);
+        assert!(g.contains(&[3.5, 0.5, 3.0]) && g.contains(&[-1.5, -4.5, 3.0]));
+        for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            let e = center_offsets(Some(bad), base).unwrap_err().to_string();
+            assert!(e.contains("--center-average"), "{e}");
         }
     }
 }

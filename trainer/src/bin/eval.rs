@@ -3,12 +3,11 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use clap::Parser;
 use headpose_train::BackendKind;
 use headpose_train::data::Source;
 use headpose_train::eval::{evaluate, load_trained, plot_errors, table};
-use headpose_train::preprocess;
 use headpose_train::protocol::{self, EvalDataset};
 
 /// Evaluate a trained run: MAE ± std per angle (pitch, roll, yaw), geodesic error, share of
@@ -95,14 +94,7 @@ fn run(a: Args) -> Result<()> {
         None => [0.0; 3],
         Some(s) => headpose_train::args::numbers::<3>(s, "--center-offset")?,
     };
-    let offsets: Vec<[f64; 3]> = match a.center_average {
-        None => vec![base],
-        Some(step) if step.is_finite() && step > 0.0 => preprocess::center_grid(step)
-            .into_iter()
-            .map(|o| std::array::from_fn(|k| o[k] + base[k]))
-            .collect(),
-        Some(step) => bail!("--center-average must be a positive number of mm (got {step})"),
-    };
+    let offsets = headpose_train::args::center_offsets(a.center_average, base)?;
     let mut stores = Vec::with_capacity(offsets.len());
     for (i, &offset) in offsets.iter().enumerate() {
         let (store, skipped) = headpose_train::data::load_sources(

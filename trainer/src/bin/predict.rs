@@ -263,15 +263,14 @@ fn run(a: Args) -> Result<()> {
 
     let (uv, spec) = crop_at(&k, center)?;
     let geometry = trained.config.crop_geometry();
-    let offsets = match a.center_average {
-        None => vec![[0.0; 3]],
-        Some(step) if step.is_finite() && step > 0.0 => preprocess::center_grid(step),
-        Some(step) => bail!("--center-average must be a positive number of mm (got {step})"),
-    };
+    let offsets = headpose_train::args::center_offsets(a.center_average, [0.0; 3])?;
+    // The same moved crops as `eval --center-average` (`CropSpec::moved`).
     let mut specs = Vec::with_capacity(offsets.len());
     let mut input = Vec::new();
-    for o in &offsets {
-        let (_, s) = crop_at(&k, center + DVec3::from_array(*o))?;
+    for &o in &offsets {
+        let s = spec
+            .moved(&k, o)
+            .context("a --center-average crop centre is behind the camera")?;
         input.extend(preprocess::network_input(&depth, &k, &s, geometry)?);
         specs.push(s);
     }
