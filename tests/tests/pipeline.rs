@@ -375,11 +375,34 @@ fn a_wider_network_trains_restarts_onto_the_rotation_vector_and_evaluates() {
     let offsets = report9["crop_offsets_mm"].as_array().unwrap();
     assert_eq!(offsets.len(), 9, "{report9}");
     assert_eq!(offsets[0], serde_json::json!([0.0, 0.0, 0.0]), "{report9}");
+    // Crops turned about the head centre's ray (--roll-average: three turns, each prediction
+    // turned back): eval and predict agree, also with the nine centres (27 crops).
+    let turned = ["--roll-average", "5"];
+    let both = ["--roll-average", "5", "--center-average", "2.5"];
+    let ((row3, report3), (row27, report27)) = (eval_row(&turned), eval_row(&both));
+    let (p3, p27) = (predict(&turned), predict(&both));
+    for i in 0..3 {
+        assert!((p3[i] - row3[i]).abs() < 0.01, "{p3:?} {row3:?}");
+        assert!((p27[i] - row27[i]).abs() < 0.01, "{p27:?} {row27:?}");
+    }
+    assert_ne!(row3, row, "three turned crops predicted what one did");
+    assert_eq!(
+        report3["crop_rolls_deg"],
+        serde_json::json!([0.0, -5.0, 5.0]),
+        "{report3}"
+    );
+    assert_eq!(report27["crop_rolls_deg"].as_array().unwrap().len(), 27);
+    assert_eq!(eval_row(&["--roll", "0"]).0, row);
+    assert_ne!(eval_row(&["--roll", "6"]).0, row);
     // A centre offset of zero is the labelled centre, another one moves the crop; bad ones
     // are refused by name.
     assert_eq!(eval_row(&["--center-offset", "0,0,0"]).0, row);
     assert_ne!(eval_row(&["--center-offset", "-4,0,0"]).0, row);
-    for bad in [&["--center-offset", "1,2"][..], &["--center-average", "-1"]] {
+    for bad in [
+        &["--center-offset", "1,2"][..],
+        &["--center-average", "-1"],
+        &["--roll-average", "0"],
+    ] {
         let mut ea = vec!["--model", s(&warm), "--data", s(&data), "--quiet"];
         ea.extend(bad);
         let err = fails("eval", &ea);

@@ -31,6 +31,24 @@ pub fn center_offsets(step_mm: Option<f64>, base: [f64; 3]) -> Result<Vec<[f64; 
     }
 }
 
+/// The view rolls (degrees) to predict at: `base` alone, or with `--roll-average STEP`
+/// [`preprocess::roll_grid`] of that step around it.
+pub fn rolls(step_deg: Option<f64>, base: f64) -> Result<Vec<f64>> {
+    if !base.is_finite() {
+        bail!("--roll must be a finite number of degrees (got {base})");
+    }
+    match step_deg {
+        None => Ok(vec![base]),
+        Some(step) if step.is_finite() && step > 0.0 && step <= 45.0 => {
+            Ok(preprocess::roll_grid(step)
+                .into_iter()
+                .map(|r| r + base)
+                .collect())
+        }
+        Some(step) => bail!("--roll-average must be a number of degrees in (0, 45] (got {step})"),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -46,6 +64,22 @@ mod tests {
             let e = numbers::<3>(bad, "--center").unwrap_err().to_string();
             assert!(e.contains("--center") && e.contains('3'), "{bad}: {e}");
         }
+    }
+
+    #[test]
+    fn rolls_are_the_base_or_both_ways_around_it() {
+        assert_eq!(rolls(None, 2.0).unwrap(), vec![2.0]);
+        assert_eq!(rolls(Some(4.0), 1.0).unwrap(), vec![1.0, -3.0, 5.0]);
+        for bad in [0.0, -1.0, 46.0, f64::NAN, f64::INFINITY] {
+            let e = rolls(Some(bad), 0.0).unwrap_err().to_string();
+            assert!(e.contains("--roll-average"), "{e}");
+        }
+        assert!(
+            rolls(None, f64::NAN)
+                .unwrap_err()
+                .to_string()
+                .contains("--roll")
+        );
     }
 
     #[test]

@@ -53,6 +53,9 @@ pub struct CropStore {
     /// How far from each labelled head centre every crop was centred (mm, camera axes;
     /// [`moved_label`]).
     pub center_offset_mm: [f64; 3],
+    /// How far every crop's camera was turned about the head centre's ray (degrees;
+    /// [`CropGeometry::rolled_view`]).
+    pub roll_deg: f64,
 }
 
 impl CropStore {
@@ -103,7 +106,10 @@ impl CropStore {
     pub fn to_camera(&self, idx: &[usize], pred: Vec<[f64; 3]>) -> Vec<[f64; 3]> {
         idx.iter()
             .zip(pred)
-            .map(|(&i, p)| self.geometry.to_camera(self.meta[i].ray.map(f64::from), p))
+            .map(|(&i, p)| {
+                self.geometry
+                    .to_camera_rolled(self.meta[i].ray.map(f64::from), self.roll_deg, p)
+            })
             .collect()
     }
 
@@ -143,10 +149,15 @@ pub fn subsample(labels: &[FrameLabel], max: Option<usize>) -> Vec<FrameLabel> {
     }
 }
 
-fn cache_key(labels: &[FrameLabel], geometry: CropGeometry) -> Result<u64> {
+fn cache_key(labels: &[FrameLabel], geometry: CropGeometry, roll_deg: f64) -> Result<u64> {
     let mut h = 0xcbf29ce484222325u64;
     fnv1a(&mut h, &CACHE_VERSION.to_le_bytes());
     fnv1a(&mut h, serde_json::to_string(&geometry)?.as_bytes());
+    // Unrolled crops keep the keys of the caches written before rolls existed.
+    if roll_deg != 0.0 {
+        fnv1a(&mut h, b"roll");
+        fnv1a(&mut h, &roll_deg.to_le_bytes());
+    }
     fnv1a(&mut h, &(WIDE_SIZE as u32).to_le_bytes());
     fnv1a(&mut h, &R_MM.to_le_bytes());
     for l in labels {
@@ -315,19 +326,22 @@ pub struct Opened {
     pub reader: Reader,
 }
 
-/// Crop one labelled frame (wide crop) and measure its centre offset.
+/// Crop one labelled frame (wide crop; in the view rolled `roll_deg` about the head centre's
+/// ray) and measure its centre offset.
 pub fn crop_frame(
     reader: &Reader,
     label: &FrameLabel,
     geometry: CropGeometry,
+    roll_deg: f64,
 ) -> Result<(Vec<u16>, f32)> {
     let depth = reader.load_depth(label)?;
     let spec = label_spec(label);
-    let wide = preprocess::crop(
+    let wide = preprocess::crop_rolled(
         &depth,
         &label.intrinsics,
         &spec,
         geometry,
+        roll_deg,
         WIDE_FACTOR,
         WIDE_SIZE,
     )
@@ -367,6 +381,7 @@ pub fn load(
         false,
         geometry,
         [0.0; 3],
+        0.0,
     )?
     .0)
 }
@@ -386,7 +401,9 @@ pub fn moved_label(label: &FrameLabel, offset_mm: [f64; 3]) -> Option<FrameLabel
 /// Load sources (generated folders or real datasets) as [`load`] does. With `skip_corrupt`,
 /// frames whose files are missing or corrupt are left out and returned with the reason;
 /// otherwise the first one is the error. Every crop is centred `center_offset_mm` (camera
-/// axes) away from the labelled head centre ([`moved_label`]; zero: at it).
+/// axes) away from the labelled head centre ([`moved_label`]; zero: at it), in the view turned
+/// `roll_deg` about the centre's ray ([`CropGeometry::rolled_view`]; zero: the geometry's own).
+#[allow(clippy::too_many_arguments)]
 pub fn load_sources(
     sources: &[Source],
     cache_dir: Option<&Path>,
@@ -395,6 +412,7 @@ pub fn load_sources(
     skip_corrupt: bool,
     geometry: CropGeometry,
     center_offset_mm: [f64; 3],
+    roll_deg: f64,
 ) -> Result<(CropStore, Vec<Skipped>)> {
     if sources.is_empty() {
         bail!("no dataset given");
@@ -402,6 +420,7 @@ pub fn load_sources(
     let mut store = CropStore {
         geometry,
         center_offset_mm,
+        roll_deg,
         ..CropStore::default()
     };
     let mut skipped = Vec::new();
@@ -431,7 +450,7 @@ pub fn load_sources(
                 })
                 .collect::<Result<_>>()?;
         }
-        let key = cache_key(&labels, geometry)?;
+        let key = cache_key(&labels, geometry, roll_deg)?;
         let cache_file = cache_dir.map(|c| c.join(format!("crops-{key:016x}.bin")));
         let (meta, wide) = match cache_file.as_deref().map(read_cache) {
             Some(Ok(Some((mut meta, wide))))
@@ -456,7 +475,7 @@ pub fn load_sources(
                 let results: Vec<Result<(Vec<u16>, f32)>> = labels
                     .par_iter()
                     .map(|l| {
-                        let r = crop_frame(&opened.reader, l, geometry);
+                        let r = crop_frame(&opened.reader, l, geometry, roll_deg);
                         pb.inc(1);
                         r
                     })

@@ -449,6 +449,11 @@ pub struct Report {
     /// (`--center-average`). Empty in reports written before it: the centre itself.
     #[serde(default)]
     pub crop_offsets_mm: Vec<[f64; 3]>,
+    /// How far each of those crops' cameras was turned about the head centre's ray (degrees,
+    /// [`CropStore::roll_deg`]; `--roll-average`), one per offset. Empty in reports written
+    /// before it: no turn.
+    #[serde(default)]
+    pub crop_rolls_deg: Vec<f64>,
 }
 
 /// Evaluate a trained network on every frame of `stores[0]`. Further stores hold the same
@@ -536,6 +541,7 @@ pub fn evaluate(
             by_yaw: yaw_bands(&pred, &truth),
             head_axes: Some(HeadAxes::of(&pred, &truth)),
             crop_offsets_mm: stores.iter().map(|s| s.center_offset_mm).collect(),
+            crop_rolls_deg: stores.iter().map(|s| s.roll_deg).collect(),
         },
         pred,
     ))

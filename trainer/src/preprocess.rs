@@ -92,6 +92,23 @@ pub fn center_grid(step_mm: f64) -> Vec<[f64; 3]> {
     g
 }
 
+/// The rotation by `roll_deg` (right-handed) about the head centre's ray `ray` (normalised image
+/// coordinates), in camera coordinates.
+pub fn ray_roll(ray: [f64; 2], roll_deg: f64) -> DMat3 {
+    DMat3::from_axis_angle(
+        DVec3::new(ray[0], ray[1], 1.0).normalize(),
+        roll_deg.to_radians(),
+    )
+}
+
+/// The view rolls of `--roll-average STEP`: none first, then `-STEP` and `+STEP` degrees. The
+/// in-plane turn of the crop is the rotation a frontal network reads worst at profile (where
+/// it is the nod), and predictions on crops turned by opposite amounts, turned back, average
+/// their errors (trainer README, session 25).
+pub fn roll_grid(step_deg: f64) -> Vec<f64> {
+    vec![0.0, -step_deg, step_deg]
+}
+
 /// Which camera the crop is taken in, and so which axes the network's pose is relative to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
@@ -115,6 +132,29 @@ impl CropGeometry {
                 DVec3::new(0.0, ray[1], 1.0).normalize(),
             )),
         }
+    }
+
+    /// [`CropGeometry::view_rotation`] turned by `roll_deg` about the head centre's ray
+    /// ([`ray_roll`]): the camera of `eval --roll-average`'s crops. Turning the camera about a
+    /// line through its own centre is exactly turning the scene the other way about it, so the
+    /// crop is the one this geometry takes of the head (and everything else) rolled by
+    /// `-roll_deg` about its ray; the head centre keeps its place in the crop.
+    pub fn rolled_view(self, ray: [f64; 2], roll_deg: f64) -> DMat3 {
+        ray_roll(ray, roll_deg) * self.view_rotation(ray)
+    }
+
+    /// [`CropGeometry::to_camera`] for a pose predicted in the crop of
+    /// [`CropGeometry::rolled_view`]: that crop shows the head rolled by `-roll_deg` about its
+    /// ray, so the prediction, in the camera's axes, is turned back by `+roll_deg`. Roll 0 is
+    /// `to_camera` bit for bit.
+    pub fn to_camera_rolled(self, ray: [f64; 2], roll_deg: f64, angles: [f64; 3]) -> [f64; 3] {
+        let cam = self.to_camera(ray, angles);
+        if roll_deg == 0.0 {
+            return cam;
+        }
+        let c = Convention::PROJECT;
+        let m = ray_roll(ray, roll_deg) * c.to_matrix(EulerDeg::new(cam[0], cam[1], cam[2]));
+        c.from_matrix(&m).as_array()
     }
 
     /// A pose in the camera's axes (pitch, yaw, roll, degrees, project convention) as the
@@ -212,11 +252,29 @@ pub fn crop(
     factor: f64,
     size: usize,
 ) -> Result<Crop, CropError> {
+    crop_rolled(depth, k, spec, geometry, 0.0, factor, size)
+}
+
+/// [`crop`] in the camera [`CropGeometry::rolled_view`] turned `roll_deg` about the head
+/// centre's ray (a test-time augmentation; roll 0 is `crop` itself).
+pub fn crop_rolled(
+    depth: &DepthImage,
+    k: &Intrinsics,
+    spec: &CropSpec,
+    geometry: CropGeometry,
+    roll_deg: f64,
+    factor: f64,
+    size: usize,
+) -> Result<Crop, CropError> {
     if !(spec.z_mm.is_finite() && spec.z_mm > 1.0) {
         return Err(CropError::BadDepth(spec.z_mm));
     }
     if !spec.center_px.iter().all(|c| c.is_finite()) {
         return Err(CropError::BadCenter(spec.center_px));
+    }
+    if roll_deg != 0.0 {
+        let view = geometry.rolled_view(spec.ray(k), roll_deg);
+        return Ok(crop_in_view(depth, k, spec, &view, factor, size));
     }
     if geometry != CropGeometry::Planar {
         let view = geometry.view_rotation(spec.ray(k));
@@ -490,7 +548,19 @@ pub fn network_input(
     spec: &CropSpec,
     geometry: CropGeometry,
 ) -> Result<Vec<f32>, CropError> {
-    let wide = crop(depth, k, spec, geometry, WIDE_FACTOR, WIDE_SIZE)?;
+    network_input_rolled(depth, k, spec, geometry, 0.0)
+}
+
+/// [`network_input`] of the crop turned `roll_deg` about the head centre's ray
+/// ([`crop_rolled`]).
+pub fn network_input_rolled(
+    depth: &DepthImage,
+    k: &Intrinsics,
+    spec: &CropSpec,
+    geometry: CropGeometry,
+    roll_deg: f64,
+) -> Result<Vec<f32>, CropError> {
+    let wide = crop_rolled(depth, k, spec, geometry, roll_deg, WIDE_FACTOR, WIDE_SIZE)?;
     Ok(normalise(&center_window(&wide)))
 }
 
@@ -574,6 +644,115 @@ mod tests {
             spec.moved(&k, [0.0, 0.0, -2000.0]).is_none(),
             "behind the camera"
         );
+    }
+
+    /// Depth (mm, rounded) of a plane through `c` facing the camera with a ball in front of it,
+    /// off the centre, both turned by `rot` about the camera centre.
+    fn plane_and_ball(k: &Intrinsics, c: DVec3, rot: DMat3) -> DepthImage {
+        let n = rot * DVec3::new(0.3, -0.4, -1.0).normalize();
+        let ball = rot * (c + DVec3::new(45.0, -25.0, -70.0));
+        let data = (0..k.height)
+            .flat_map(|v| (0..k.width).map(move |u| (u, v)))
+            .map(|(u, v)| {
+                let r = k.backproject(u as f64, v as f64, 1.0);
+                let mut t = n.dot(c) / n.dot(r);
+                // |t r - ball| = 50: the nearer root.
+                let (a, b, q) = (r.dot(r), -2.0 * r.dot(ball), ball.dot(ball) - 2500.0);
+                let disc = b * b - 4.0 * a * q;
+                if disc >= 0.0 {
+                    t = t.min((-b - disc.sqrt()) / (2.0 * a));
+                }
+                (t * r.z).round() as u16
+            })
+            .collect();
+        DepthImage {
+            width: k.width,
+            height: k.height,
+            data,
+        }
+    }
+
+    #[test]
+    fn a_rolled_crop_is_the_crop_of_the_scene_rolled_back_about_the_ray() {
+        let k = Intrinsics::KINECT_V1;
+        let spec = CropSpec {
+            center_px: [410.0, 150.0],
+            z_mm: 900.0,
+        };
+        let c = k.backproject(spec.center_px[0], spec.center_px[1], spec.z_mm);
+        let ray = spec.ray(&k);
+        let scene = plane_and_ball(&k, c, DMat3::IDENTITY);
+        let mean_abs = |a: &Crop, b: &Crop| {
+            let d: Vec<f32> = a
+                .data
+                .iter()
+                .zip(&b.data)
+                .filter(|(x, y)| !x.is_nan() && !y.is_nan())
+                .map(|(x, y)| (x - y).abs())
+                .collect();
+            assert!(d.len() > 4000, "{} pixels in both", d.len());
+            d.iter().sum::<f32>() / d.len() as f32
+        };
+        for g in [CropGeometry::Planar, CropGeometry::Tilt] {
+            let at = |img: &DepthImage, roll: f64| {
+                crop_rolled(img, &k, &spec, g, roll, WIDE_FACTOR, WIDE_SIZE).unwrap()
+            };
+            // Roll 0 is the crop itself, bit for bit.
+            assert_eq!(at(&scene, 0.0).data.len(), WIDE_SIZE * WIDE_SIZE);
+            let plain = wide_crop(&scene, &k, &spec, g);
+            let zero = at(&scene, 0.0);
+            assert!(
+                plain
+                    .data
+                    .iter()
+                    .zip(&zero.data)
+                    .all(|(a, b)| a.to_bits() == b.to_bits())
+            );
+            for roll in [12.0, -7.0] {
+                let back = plane_and_ball(&k, c, ray_roll(ray, roll).transpose());
+                let same = mean_abs(&at(&scene, roll), &wide_crop(&back, &k, &spec, g));
+                let unrolled = mean_abs(&at(&scene, roll), &plain);
+                assert!(
+                    same < 1.0,
+                    "{g:?} {roll}: {same} mm from the rolled-back scene"
+                );
+                assert!(unrolled > 5.0 * same, "{g:?} {roll}: {unrolled} vs {same}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_rolled_crops_prediction_turns_back_to_the_pose() {
+        // A perfect network shown the rolled crop reads the pose of the head rolled back by
+        // -roll about the ray, in the geometry's view axes (the test above): to_camera_rolled
+        // must return the head's own pose.
+        let ray = [0.21, -0.13];
+        let c = Convention::PROJECT;
+        for g in [CropGeometry::Planar, CropGeometry::Tilt] {
+            for (pose, roll) in [([10.0, -60.0, 25.0], 6.0), ([-35.0, 20.0, -40.0], -9.0)] {
+                let r = c.to_matrix(EulerDeg::new(pose[0], pose[1], pose[2]));
+                let seen = c
+                    .from_matrix(&(ray_roll(ray, roll).transpose() * r))
+                    .as_array();
+                let back = g.to_camera_rolled(ray, roll, g.to_view(ray, seen));
+                for i in 0..3 {
+                    assert!((back[i] - pose[i]).abs() < 1e-9, "{g:?} {back:?} {pose:?}");
+                }
+                assert_eq!(
+                    g.to_camera_rolled(ray, 0.0, pose),
+                    g.to_camera(ray, pose),
+                    "roll 0"
+                );
+                // And a roll changes the answer (the test can fail).
+                let wrong = g.to_camera(ray, g.to_view(ray, seen));
+                assert!((wrong[2] - pose[2]).abs() + (wrong[0] - pose[0]).abs() > 1.0);
+            }
+        }
+    }
+
+    #[test]
+    fn the_roll_grid_is_none_then_both_ways() {
+        assert_eq!(roll_grid(4.0), vec![0.0, -4.0, 4.0]);
     }
 
     #[test]

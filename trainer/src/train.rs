@@ -697,6 +697,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
         opts.skip_corrupt,
         cfg.model.crop_geometry(),
         [0.0; 3],
+        0.0,
     )?;
     if opts.progress && !skipped.is_empty() {
         eprintln!("left out {} corrupt or missing frames:", skipped.len());

@@ -53,6 +53,20 @@ struct Args {
     /// error grows when the centre is known only that well (scripts/center_sensitivity.py).
     #[arg(long, value_name = "X,Y,Z", allow_hyphen_values = true)]
     center_offset: Option<String>,
+    /// Also average over three crops whose cameras are turned 0, -DEG and +DEG about the head
+    /// centre's ray, each prediction turned back (test-time augmentation: three times the cost,
+    /// nine with --center-average, not in the paper).
+    #[arg(long, value_name = "DEG", allow_hyphen_values = true)]
+    roll_average: Option<f64>,
+    /// Turn every crop's camera DEG about the head centre's ray and its prediction back: how
+    /// much the error moves when the crop is turned in its own plane.
+    #[arg(
+        long,
+        value_name = "DEG",
+        default_value_t = 0.0,
+        allow_hyphen_values = true
+    )]
+    roll: f64,
     #[arg(long, value_enum, default_value_t = BackendKind::Flex)]
     backend: BackendKind,
     #[arg(long)]
@@ -95,8 +109,13 @@ fn run(a: Args) -> Result<()> {
         Some(s) => headpose_train::args::numbers::<3>(s, "--center-offset")?,
     };
     let offsets = headpose_train::args::center_offsets(a.center_average, base)?;
-    let mut stores = Vec::with_capacity(offsets.len());
-    for (i, &offset) in offsets.iter().enumerate() {
+    let rolls = headpose_train::args::rolls(a.roll_average, a.roll)?;
+    let placements: Vec<([f64; 3], f64)> = rolls
+        .iter()
+        .flat_map(|&r| offsets.iter().map(move |&o| (o, r)))
+        .collect();
+    let mut stores = Vec::with_capacity(placements.len());
+    for (i, &(offset, roll)) in placements.iter().enumerate() {
         let (store, skipped) = headpose_train::data::load_sources(
             &sources,
             Some(&run_dir.join("data")),
@@ -105,6 +124,7 @@ fn run(a: Args) -> Result<()> {
             a.skip_corrupt,
             trained.config.crop_geometry(),
             offset,
+            roll,
         )?;
         if i == 0 && !skipped.is_empty() {
             eprintln!("left out {} corrupt or missing frames:", skipped.len());
@@ -206,6 +226,17 @@ fn run(a: Args) -> Result<()> {
                 .crop_offsets_mm
                 .iter()
                 .map(|o| format!("({:+.1}, {:+.1}, {:+.1})", o[0], o[1], o[2]))
+                .collect::<Vec<_>>()
+                .join(" ")
+        );
+    }
+    if report.crop_rolls_deg.iter().any(|&r| r != 0.0) {
+        println!(
+            "crops turned about the head centre's ray by (degrees): {}",
+            report
+                .crop_rolls_deg
+                .iter()
+                .map(|r| format!("{r:+.1}"))
                 .collect::<Vec<_>>()
                 .join(" ")
         );

@@ -66,6 +66,11 @@ struct Args {
     /// not in the paper; see `eval --center-average`).
     #[arg(long, value_name = "MM", allow_hyphen_values = true)]
     center_average: Option<f64>,
+    /// Also average over crops whose cameras are turned 0, -DEG and +DEG about the head
+    /// centre's ray, each prediction turned back (test-time augmentation, not in the paper;
+    /// see `eval --roll-average`).
+    #[arg(long, value_name = "DEG", allow_hyphen_values = true)]
+    roll_average: Option<f64>,
     /// Measure instead of predicting: fast engine vs burn on --backend, batch 1 (this thread),
     /// batch 64 (the rayon pool: set RAYON_NUM_THREADS) and end to end (crop + normalise +
     /// forward), medians of N repetitions. With --json one JSON object, else a table and
@@ -264,23 +269,29 @@ fn run(a: Args) -> Result<()> {
     let (uv, spec) = crop_at(&k, center)?;
     let geometry = trained.config.crop_geometry();
     let offsets = headpose_train::args::center_offsets(a.center_average, [0.0; 3])?;
-    // The same moved crops as `eval --center-average` (`CropSpec::moved`).
-    let mut specs = Vec::with_capacity(offsets.len());
+    let rolls = headpose_train::args::rolls(a.roll_average, 0.0)?;
+    // The same moved and turned crops as `eval --center-average --roll-average`
+    // (`CropSpec::moved`, `preprocess::crop_rolled`), in the same order.
+    let mut specs = Vec::with_capacity(offsets.len() * rolls.len());
     let mut input = Vec::new();
-    for &o in &offsets {
-        let s = spec
-            .moved(&k, o)
-            .context("a --center-average crop centre is behind the camera")?;
-        input.extend(preprocess::network_input(&depth, &k, &s, geometry)?);
-        specs.push(s);
+    for &r in &rolls {
+        for &o in &offsets {
+            let s = spec
+                .moved(&k, o)
+                .context("a --center-average crop centre is behind the camera")?;
+            input.extend(preprocess::network_input_rolled(
+                &depth, &k, &s, geometry, r,
+            )?);
+            specs.push((s, r));
+        }
     }
     let t0 = std::time::Instant::now();
     let ys = trained.predict(input, specs.len())?;
     let ms = t0.elapsed().as_secs_f64() * 1e3;
     // Each crop's prediction in the camera's axes, then their mean.
     let mut angles = [0.0f64; 3];
-    for (s, y) in specs.iter().zip(&ys) {
-        let c = geometry.to_camera(s.ray(&k), trained.config.decode(*y));
+    for ((s, r), y) in specs.iter().zip(&ys) {
+        let c = geometry.to_camera_rolled(s.ray(&k), *r, trained.config.decode(*y));
         for i in 0..3 {
             angles[i] += c[i] / specs.len() as f64;
         }
@@ -319,6 +330,7 @@ fn run(a: Args) -> Result<()> {
                 "overlay": overlay, "inference_ms": ms, "engine": engine.name(),
                 "mirror_average": trained.mirror_average,
                 "crop_offsets_mm": offsets,
+                "crop_rolls_deg": rolls,
                 "backend": a.backend.describe(&trained.device),
                 "truth": truth_euler.map(|t| serde_json::json!({
                     "pitch": t.pitch, "yaw": t.yaw, "roll": t.roll,
