@@ -181,6 +181,12 @@ impl TrainConfig {
         if !(0.0..1.0).contains(&self.val_fraction) || self.val_fraction == 0.0 {
             bail!("--val-fraction must be in (0, 1)");
         }
+        if !(self.weight_decay.is_finite() && self.weight_decay >= 0.0) {
+            bail!(
+                "--weight-decay must be a finite number >= 0 (got {})",
+                self.weight_decay
+            );
+        }
         if !(0.0..=180.0).contains(&self.min_pair_diff_deg) {
             bail!("--min-pair-diff must be between 0 and 180 degrees");
         }

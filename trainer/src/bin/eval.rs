@@ -55,7 +55,7 @@ struct Args {
     center_offset: Option<String>,
     /// Also average over three crops whose cameras are turned 0, -DEG and +DEG about the head
     /// centre's ray, each prediction turned back (test-time augmentation: three times the cost,
-    /// nine with --center-average, not in the paper).
+    /// 27 crops with --center-average's nine; not in the paper).
     #[arg(long, value_name = "DEG", allow_hyphen_values = true)]
     roll_average: Option<f64>,
     /// Turn every crop's camera DEG about the head centre's ray and its prediction back: how

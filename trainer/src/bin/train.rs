@@ -115,6 +115,11 @@ struct Args {
     /// `sum` is the paper's loss; `mean` divides by the batch size (the sum diverges at lr 0.1).
     #[arg(long, value_enum, default_value_t = LossReduction::Mean)]
     loss_reduction: LossReduction,
+    /// SGD's L2 weight decay (the paper's 5e-4). On the paper's small network its penalty
+    /// ends as large as the loss itself (SZ2: 5e-4 / 2 * |w|^2 = 0.0103 against a training
+    /// loss of 0.0108), so it holds the fit back; see the trainer README, session 25.
+    #[arg(long, default_value_t = 5e-4, value_name = "W")]
+    weight_decay: f64,
     /// Clip each parameter's gradient to this L2 norm (0 = no clipping).
     #[arg(long, default_value_t = 1.0)]
     grad_clip: f64,
@@ -233,6 +238,7 @@ fn run(a: Args) -> Result<()> {
         .with_lr_start(a.lr_start)
         .with_lr_end(a.lr_end)
         .with_lr_schedule(a.lr_schedule)
+        .with_weight_decay(a.weight_decay)
         .with_loss_reduction(a.loss_reduction)
         .with_siamese(!a.no_siamese)
         .with_min_pair_diff_deg(a.min_pair_diff)
