@@ -278,14 +278,18 @@ fn a_wider_network_trains_restarts_onto_the_rotation_vector_and_evaluates() {
         "tilt",
         "--huber",
         "2",
+        "--weight-decay",
+        "1e-4",
     ]);
     ok("train", &warm_args);
     assert_eq!(model(&warm)["filters"], 12);
     let tc: serde_json::Value =
         serde_json::from_slice(&std::fs::read(warm.join("train.json")).unwrap()).unwrap();
     assert_eq!(tc["huber_deg"], 2.0, "{tc}");
+    assert_eq!(tc["weight_decay"], 1e-4, "{tc}");
     let tc: serde_json::Value =
         serde_json::from_slice(&std::fs::read(run.join("train.json")).unwrap()).unwrap();
+    assert_eq!(tc["weight_decay"], 5e-4, "the paper's decay: {tc}");
     assert_eq!(
         tc["huber_deg"],
         serde_json::Value::Null,
@@ -434,6 +438,8 @@ fn a_wider_network_trains_restarts_onto_the_rotation_vector_and_evaluates() {
     );
     let err = fails("train", &[plain, &["--huber", "0"]].concat());
     assert!(err.contains("--huber"), "{err}");
+    let err = fails("train", &[plain, &["--weight-decay=-1"]].concat());
+    assert!(err.contains("--weight-decay"), "{err}");
     assert!(!burn.exists(), "a refused run left {}", burn.display());
     let other = tmp.path().join("other");
     let mut bad = vec!["--synthetic", "--data", s(&data), "--init", s(&run)];
