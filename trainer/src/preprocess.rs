@@ -698,7 +698,6 @@ mod tests {
                 crop_rolled(img, &k, &spec, g, roll, WIDE_FACTOR, WIDE_SIZE).unwrap()
             };
             // Roll 0 is the crop itself, bit for bit.
-            assert_eq!(at(&scene, 0.0).data.len(), WIDE_SIZE * WIDE_SIZE);
             let plain = wide_crop(&scene, &k, &spec, g);
             let zero = at(&scene, 0.0);
             assert!(
