@@ -1,0 +1,106 @@
+#!/usr/bin/env bash
+# The training chains behind the best models in trainer/README.md, as one resumable script:
+# the data (`gen`), every warm restart in order, and the evaluations on the three test sets.
+# The run folders and scripts of earlier sessions lived on scratch disks that are gone; this is
+# the recipe they recorded, so the numbers can be rebuilt on any machine.
+#
+#   scripts/chain.sh [--work DIR] [--meshes DIR] [--until STAGE] [--smoke] [--threads N]
+#
+#   --work DIR    where D/ (datasets) and R/ (runs) go (default ./chain-work, git-ignored)
+#   --meshes DIR  the ICT FaceKit folder (default ../shared/meshes/ict-facekit)
+#   --until STAGE stop after this stage (default WD0); stages, in order:
+#                 F2 F2w F2y F2z TZ SZ SZ2 WD WD0 WDc
+#   --smoke       every count / 400 and every stage 1 epoch: checks that the recipe runs (minutes)
+#   --threads N   training threads (default 2, as every recorded run)
+#
+# Rerunning resumes: `gen` finishes an interrupted dataset (a finished one is left as it is), `train`
+# resumes an interrupted run and returns at once from a finished one. Evaluations go to
+# R/<RUN>/eval-<set>/ (report.json, plots; the printout beside it) and a line each to R/summary.tsv
+# (run, set, pitch / roll / yaw / geodesic mean error).
+#
+# Recorded results (pitch / roll / yaw MAE, degrees; uniform = D/test-f, Biwi-like = test-biwi-f
+# and test-biwi2-f), 2 threads on this project's 2-core machines, about 4 min per 160,000-frame
+# epoch and 2 min per 80,000:
+#   F2   16 epochs, 80k frames, lr 0.1 -> 0.001             uniform 2.55 / 2.56 / 1.73   (session 20)
+#   F2z  after F2w, F2y, F2z                                uniform 2.37 / 2.41 / 1.65   (session 21)
+#   TZ   F2z + 6 epochs --crop tilt on 160k frames          uniform 2.11 / 2.29 / 1.61   (session 23)
+#   SZ2  TZ + 12 epochs                                     uniform 2.04 / 2.24 / 1.57   (session 24)
+#   WD0  SZ2 + 6 epochs at weight decay 5e-5, + 6 at 0      uniform 1.94 / 2.14 / 1.49   (session 25)
+#   WDc  WD + 6 epochs on 40k Biwi-like frames              Biwi-like 1.37 / 1.25 / 1.27 and
+#                                                           1.22 / 1.25 / 1.18           (session 25)
+set -euo pipefail
+
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+WORK="$ROOT/chain-work" MESHES="$ROOT/../shared/meshes/ict-facekit" UNTIL=WD0 SMOKE=0 THREADS=2
+STAGES=(F2 F2w F2y F2z TZ SZ SZ2 WD WD0 WDc)
+usage() { awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "${BASH_SOURCE[0]}"; }
+while [[ $# -gt 0 ]]; do
+  case "$1" in
+    --work) WORK="$2"; shift 2 ;;
+    --meshes) MESHES="$2"; shift 2 ;;
+    --until) UNTIL="$2"; shift 2 ;;
+    --smoke) SMOKE=1; shift ;;
+    --threads) THREADS="$2"; shift 2 ;;
+    -h|--help) usage; exit 0 ;;
+    *) echo "error: unknown argument '$1' (see --help)" >&2; exit 2 ;;
+  esac
+done
+[[ " ${STAGES[*]} " == *" $UNTIL "* ]] || { echo "error: --until '$UNTIL' is not a stage: ${STAGES[*]}" >&2; exit 2; }
+[[ -d "$MESHES" ]] || { echo "error: no ICT FaceKit meshes at '$MESHES' (--meshes DIR)" >&2; exit 2; }
+
+TARGET="${CARGO_TARGET_DIR:-$ROOT/target}"
+cargo build --release --locked -p headpose-gen -p headpose-train --bins --manifest-path "$ROOT/Cargo.toml"
+GEN="$TARGET/release/gen" TRAIN="$TARGET/release/train" EVAL="$TARGET/release/eval"
+D="$WORK/D" R="$WORK/R"
+mkdir -p "$D" "$R"
+
+# Smoke runs scale the frame counts down and cut every stage to one epoch.
+count() { if ((SMOKE)); then echo $(( $1 / 400 > 40 ? $1 / 400 : 40 )); else echo "$1"; fi; }
+epochs() { if ((SMOKE)); then echo 1; else echo "$1"; fi; }
+
+dataset() { # NAME COUNT IDS SEED [gen flags...]
+  local name=$1 n; n=$(count "$2"); local ids=$3 seed=$4; shift 4
+  # gen resumes a folder written with the same settings and refuses one with other settings.
+  "$GEN" --count "$n" --out "$D/$name" --meshes "$MESHES" --identities "$ids" --seed "$seed" "$@"
+}
+
+evaluate() { # RUN: skipped where the report is newer than the run's best weights
+  local run=$1 set out row
+  for set in test-f test-biwi-f test-biwi2-f; do
+    out="$R/$run/eval-$set"
+    [[ "$out/report.json" -nt "$R/$run/best.bpk" ]] && continue
+    "$EVAL" --model "$R/$run" --data "$D/$set" --out "$out" --quiet > "$out.txt"
+    # "this model  depth  p ± s  r ± s  y ± s  g ± s": the four means, pitch / roll / yaw / geodesic
+    row=$(awk '/^this model /{print $4, $7, $10, $13; exit}' "$out.txt")
+    printf '%s\t%s\t%s\n' "$run" "$set" "$row" >> "$R/summary.tsv"
+  done
+}
+
+stage() { # NAME EPOCHS [train flags...]
+  local name=$1 ep; ep=$(epochs "$2"); shift 2
+  echo "== $name ($(date -u +%H:%M:%S))"
+  "$TRAIN" --synthetic --out "$R/$name" --epochs "$ep" --threads "$THREADS" --no-augment --quiet "$@"
+  evaluate "$name"
+  [[ "$name" != "$UNTIL" ]] || { echo "== stopped after $UNTIL"; exit 0; }
+}
+
+# Test sets: 30 persons never trained on each (ids 1000-1029, 2000-2029).
+dataset test-f 1500 1000..1030 1
+dataset test-biwi-f 1500 1000..1030 1 --poses biwi
+dataset test-biwi2-f 1500 2000..2030 5 --poses biwi
+# Training sets: 2,000 persons (3000-4999), two draws of 80,000 frames; 200 others at Biwi-like poses.
+dataset train-f 80000 3000..5000 20
+F=(--data "$D/train-f") FF=(--data "$D/train-f" --data "$D/train-f21")
+
+stage F2 16 "${F[@]}"
+stage F2w 10 "${F[@]}" --init "$R/F2" --lr-start 0.01 --lr-end 0.0002
+dataset train-f21 80000 3000..5000 21
+stage F2y 10 --data "$D/train-f21" --init "$R/F2w" --lr-start 0.01 --lr-end 0.0002
+stage F2z 6 "${FF[@]}" --init "$R/F2y" --lr-start 0.005 --lr-end 0.0002
+stage TZ 6 "${FF[@]}" --init "$R/F2z" --crop tilt --lr-start 0.01 --lr-end 0.0002
+stage SZ 6 "${FF[@]}" --init "$R/TZ" --lr-start 0.01 --lr-end 0.0002
+stage SZ2 6 "${FF[@]}" --init "$R/SZ" --lr-start 0.005 --lr-end 0.0001
+stage WD 6 "${FF[@]}" --init "$R/SZ2" --weight-decay 5e-5 --lr-start 0.005 --lr-end 0.0001
+stage WD0 6 "${FF[@]}" --init "$R/WD" --weight-decay 0 --lr-start 0.005 --lr-end 0.0001
+dataset train-biwi-f 40000 0..200 3 --poses biwi
+stage WDc 6 --data "$D/train-biwi-f" --init "$R/WD" --weight-decay 5e-5 --lr-start 0.005 --lr-end 0.0002
