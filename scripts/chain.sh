@@ -19,8 +19,8 @@
 # (run, set, pitch / roll / yaw / geodesic mean error).
 #
 # Recorded results (pitch / roll / yaw MAE, degrees; uniform = D/test-f, Biwi-like = test-biwi-f
-# and test-biwi2-f), 2 threads on this project's 2-core machines, about 4 min per 160,000-frame
-# epoch and 2 min per 80,000:
+# and test-biwi2-f), 2 threads on this project's 2-core machines: about 1 min per 80,000-frame
+# epoch and 2.5-3.3 min per 160,000 on an idle machine (session 26), about 3 hours in all:
 #   F2   16 epochs, 80k frames, lr 0.1 -> 0.001             uniform 2.55 / 2.56 / 1.73   (session 20)
 #   F2z  after F2w, F2y, F2z                                uniform 2.37 / 2.41 / 1.65   (session 21)
 #   TZ   F2z + 6 epochs --crop tilt on 160k frames          uniform 2.11 / 2.29 / 1.61   (session 23)
