@@ -4,19 +4,25 @@
 # The run folders and scripts of earlier sessions lived on scratch disks that are gone; this is
 # the recipe they recorded, so the numbers can be rebuilt on any machine.
 #
-#   scripts/chain.sh [--work DIR] [--meshes DIR] [--until STAGE] [--smoke] [--threads N]
+#   scripts/chain.sh [--chain short|long] [--work DIR] [--meshes DIR] [--until STAGE] [--smoke]
+#                    [--threads N]
 #
+#   --chain NAME  short (default): low weight decay from the start, then no decay (sessions 26-27);
+#                 long: the paper's decay until SZ2, as sessions 20-25 ran it
 #   --work DIR    where D/ (datasets) and R/ (runs) go (default ./chain-work, git-ignored)
 #   --meshes DIR  the ICT FaceKit folder (default ../shared/meshes/ict-facekit)
-#   --until STAGE stop after this stage (default WD0); stages, in order:
-#                 F2 F2w F2y F2z TZ SZ SZ2 WD WD0 WDc
+#   --until STAGE stop after this stage (default: the chain's last uniform-pose stage, X7 or WD0);
+#                 stages, in order:
+#                 short: T2d X1 X2 X3 X4 X5 X6 X7 Xc
+#                 long:  F2 F2w F2y F2z TZ SZ SZ2 WD WD0 WDc
 #   --smoke       every count / 400 and every stage 1 epoch: checks that the recipe runs (minutes)
 #   --threads N   training threads (default 2, as every recorded run)
 #
 # Rerunning resumes: `gen` finishes an interrupted dataset (a finished one is left as it is), `train`
 # resumes an interrupted run and returns at once from a finished one. Evaluations go to
 # R/<RUN>/eval-<set>/ (report.json, plots; the printout beside it) and a line each to R/summary.tsv
-# (run, set, pitch / roll / yaw / geodesic mean error).
+# (run, set, pitch / roll / yaw / geodesic mean error); set test-f-27 is the uniform set with 27
+# test-time crops (`eval --center-average 2.5 --roll-average 5`).
 #
 # Recorded results (pitch / roll / yaw MAE, degrees; uniform = D/test-f, Biwi-like = test-biwi-f
 # and test-biwi2-f), 2 threads on this project's 2-core machines: about 1 min per 80,000-frame
@@ -28,14 +34,23 @@
 #   WD0  SZ2 + 6 epochs at weight decay 5e-5, + 6 at 0      uniform 1.94 / 2.14 / 1.49   (session 25)
 #   WDc  WD + 6 epochs on 40k Biwi-like frames              Biwi-like 1.37 / 1.25 / 1.27 and
 #                                                           1.22 / 1.25 / 1.18           (session 25)
+# and the short chain (27 crops = test-f-27):
+#   T2d  16 epochs, 80k frames, decay 5e-5                  (session 26; ends within noise of F2)
+#   X1   T2d + 6 epochs on 160k at no decay                 uniform 2.09 / 2.34 / 1.55   (session 26)
+#   X2   X1 + 6 epochs                                      uniform 2.07 / 2.31 / 1.53,
+#                                                           27 crops 1.96 / 2.17 / 1.45  (session 27)
+#   X3   X2 + 5 epochs on 240k                              uniform 2.04 / 2.26 / 1.51,
+#                                                           27 crops 1.93 / 2.12 / 1.44  (session 27)
+#   X4-X7, Xc: not yet measured (session 27's machine was lost during X4)
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-WORK="$ROOT/chain-work" MESHES="$ROOT/../shared/meshes/ict-facekit" UNTIL=WD0 SMOKE=0 THREADS=2
-STAGES=(F2 F2w F2y F2z TZ SZ SZ2 WD WD0 WDc)
+WORK="$ROOT/chain-work" MESHES="$ROOT/../shared/meshes/ict-facekit" UNTIL="" SMOKE=0 THREADS=2
+CHAIN=short
 usage() { awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "${BASH_SOURCE[0]}"; }
 while [[ $# -gt 0 ]]; do
   case "$1" in
+    --chain) CHAIN="$2"; shift 2 ;;
     --work) WORK="$2"; shift 2 ;;
     --meshes) MESHES="$2"; shift 2 ;;
     --until) UNTIL="$2"; shift 2 ;;
@@ -45,6 +60,12 @@ while [[ $# -gt 0 ]]; do
     *) echo "error: unknown argument '$1' (see --help)" >&2; exit 2 ;;
   esac
 done
+case "$CHAIN" in
+  short) STAGES=(T2d X1 X2 X3 X4 X5 X6 X7 Xc) LAST=X7 ;;
+  long) STAGES=(F2 F2w F2y F2z TZ SZ SZ2 WD WD0 WDc) LAST=WD0 ;;
+  *) echo "error: --chain '$CHAIN' is not short or long" >&2; exit 2 ;;
+esac
+UNTIL="${UNTIL:-$LAST}"
 [[ " ${STAGES[*]} " == *" $UNTIL "* ]] || { echo "error: --until '$UNTIL' is not a stage: ${STAGES[*]}" >&2; exit 2; }
 [[ -d "$MESHES" ]] || { echo "error: no ICT FaceKit meshes at '$MESHES' (--meshes DIR)" >&2; exit 2; }
 
@@ -74,6 +95,12 @@ evaluate() { # RUN: skipped where the report is newer than the run's best weight
     row=$(awk '/^this model /{print $4, $7, $10, $13; exit}' "$out.txt")
     printf '%s\t%s\t%s\n' "$run" "$set" "$row" >> "$R/summary.tsv"
   done
+  out="$R/$run/eval-test-f-27"
+  [[ "$out/report.json" -nt "$R/$run/best.bpk" ]] && return 0
+  "$EVAL" --model "$R/$run" --data "$D/test-f" --out "$out" --quiet --center-average 2.5 \
+    --roll-average 5 > "$out.txt"
+  row=$(awk '/^this model /{print $4, $7, $10, $13; exit}' "$out.txt")
+  printf '%s\t%s\t%s\n' "$run" "test-f-27" "$row" >> "$R/summary.tsv"
 }
 
 stage() { # NAME EPOCHS [train flags...]
@@ -88,9 +115,30 @@ stage() { # NAME EPOCHS [train flags...]
 dataset test-f 1500 1000..1030 1
 dataset test-biwi-f 1500 1000..1030 1 --poses biwi
 dataset test-biwi2-f 1500 2000..2030 5 --poses biwi
-# Training sets: 2,000 persons (3000-4999), two draws of 80,000 frames; 200 others at Biwi-like poses.
+# Training sets: 2,000 persons (3000-4999), up to three draws of 80,000 frames; 200 others at
+# Biwi-like poses.
 dataset train-f 80000 3000..5000 20
 F=(--data "$D/train-f") FF=(--data "$D/train-f" --data "$D/train-f21")
+F3=("${FF[@]}" --data "$D/train-f22")
+
+if [[ "$CHAIN" == short ]]; then
+  # From scratch at a tenth of the paper's decay, then warm restarts at none on more frames.
+  stage T2d 16 "${F[@]}" --crop tilt --weight-decay 5e-5
+  dataset train-f21 80000 3000..5000 21
+  X=(--crop tilt --weight-decay 0)
+  stage X1 6 "${FF[@]}" "${X[@]}" --init "$R/T2d" --lr-start 0.01 --lr-end 0.0002
+  stage X2 6 "${FF[@]}" "${X[@]}" --init "$R/X1" --lr-start 0.005 --lr-end 0.0001
+  dataset train-f22 80000 3000..5000 22
+  stage X3 5 "${F3[@]}" "${X[@]}" --init "$R/X2" --lr-start 0.005 --lr-end 0.0001
+  stage X4 5 "${F3[@]}" "${X[@]}" --init "$R/X3" --lr-start 0.003 --lr-end 0.00005
+  stage X5 5 "${F3[@]}" "${X[@]}" --init "$R/X4" --lr-start 0.003 --lr-end 0.00005
+  stage X6 5 "${F3[@]}" "${X[@]}" --init "$R/X5" --lr-start 0.002 --lr-end 0.00003
+  stage X7 5 "${F3[@]}" "${X[@]}" --init "$R/X6" --lr-start 0.002 --lr-end 0.00003
+  dataset train-biwi-f 40000 0..200 3 --poses biwi
+  stage Xc 6 --data "$D/train-biwi-f" --init "$R/X7" --crop tilt --weight-decay 5e-5 \
+    --lr-start 0.005 --lr-end 0.0002
+  exit 0
+fi
 
 stage F2 16 "${F[@]}"
 stage F2w 10 "${F[@]}" --init "$R/F2" --lr-start 0.01 --lr-end 0.0002
