@@ -25,8 +25,9 @@
 # test-time crops (`eval --center-average 2.5 --roll-average 5`).
 #
 # Recorded results (pitch / roll / yaw MAE, degrees; uniform = D/test-f, Biwi-like = test-biwi-f
-# and test-biwi2-f), 2 threads on this project's 2-core machines: about 1 min per 80,000-frame
-# epoch and 2.5-3.3 min per 160,000 on an idle machine (session 26), about 3 hours in all:
+# and test-biwi2-f), 2 threads on this project's 2-core machines: 96-105 s per 80,000-frame
+# epoch and 197-211 s per 160,000 (session 28, 1,290-1,415 samples/s), `gen` 4-7 min per
+# 80,000 frames; T2d, X1 and X2 with their data took 1 h 29 min (session 28, uniform test set only):
 #   F2   16 epochs, 80k frames, lr 0.1 -> 0.001             uniform 2.55 / 2.56 / 1.73   (session 20)
 #   F2z  after F2w, F2y, F2z                                uniform 2.37 / 2.41 / 1.65   (session 21)
 #   TZ   F2z + 6 epochs --crop tilt on 160k frames          uniform 2.11 / 2.29 / 1.61   (session 23)
@@ -35,10 +36,10 @@
 #   WDc  WD + 6 epochs on 40k Biwi-like frames              Biwi-like 1.37 / 1.25 / 1.27 and
 #                                                           1.22 / 1.25 / 1.18           (session 25)
 # and the short chain (27 crops = test-f-27):
-#   T2d  16 epochs, 80k frames, decay 5e-5                  (session 26; ends within noise of F2)
-#   X1   T2d + 6 epochs on 160k at no decay                 uniform 2.09 / 2.34 / 1.55   (session 26)
+#   T2d  16 epochs, 80k frames, decay 5e-5                  uniform 2.19 / 2.45 / 1.60   (session 28)
+#   X1   T2d + 6 epochs on 160k at no decay                 uniform 2.09 / 2.34 / 1.55   (sessions 26, 28)
 #   X2   X1 + 6 epochs                                      uniform 2.07 / 2.31 / 1.53,
-#                                                           27 crops 1.96 / 2.17 / 1.45  (session 27)
+#                                                           27 crops 1.96 / 2.17 / 1.45  (sessions 27, 28)
 #   X3   X2 + 5 epochs on 240k                              uniform 2.04 / 2.26 / 1.51,
 #                                                           27 crops 1.93 / 2.12 / 1.44  (session 27)
 #   X4-X7, Xc: not yet measured (session 27's machine was lost during X4)
