@@ -69,6 +69,8 @@ esac
 UNTIL="${UNTIL:-$LAST}"
 [[ " ${STAGES[*]} " == *" $UNTIL "* ]] || { echo "error: --until '$UNTIL' is not a stage: ${STAGES[*]}" >&2; exit 2; }
 [[ -d "$MESHES" ]] || { echo "error: no ICT FaceKit meshes at '$MESHES' (--meshes DIR)" >&2; exit 2; }
+# gen compares settings by the path's spelling when it resumes: always the same one.
+MESHES="$(cd "$MESHES" && pwd -P)"
 
 TARGET="${CARGO_TARGET_DIR:-$ROOT/target}"
 cargo build --release --locked -p headpose-gen -p headpose-train --bins --manifest-path "$ROOT/Cargo.toml"
