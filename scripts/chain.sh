@@ -88,22 +88,20 @@ dataset() { # NAME COUNT IDS SEED [gen flags...]
   "$GEN" --count "$n" --out "$D/$name" --meshes "$MESHES" --identities "$ids" --seed "$seed" "$@"
 }
 
-evaluate() { # RUN: skipped where the report is newer than the run's best weights
-  local run=$1 set out row
-  for set in test-f test-biwi-f test-biwi2-f; do
-    out="$R/$run/eval-$set"
-    [[ "$out/report.json" -nt "$R/$run/best.bpk" ]] && continue
-    "$EVAL" --model "$R/$run" --data "$D/$set" --out "$out" --quiet > "$out.txt"
-    # "this model  depth  p ± s  r ± s  y ± s  g ± s": the four means, pitch / roll / yaw / geodesic
-    row=$(awk '/^this model /{print $4, $7, $10, $13; exit}' "$out.txt")
-    printf '%s\t%s\t%s\n' "$run" "$set" "$row" >> "$R/summary.tsv"
-  done
-  out="$R/$run/eval-test-f-27"
+score() { # RUN SET DATASET [eval flags...]: skipped where the report is newer than the weights
+  local run=$1 set=$2 data=$3 out row; shift 3
+  out="$R/$run/eval-$set"
   [[ "$out/report.json" -nt "$R/$run/best.bpk" ]] && return 0
-  "$EVAL" --model "$R/$run" --data "$D/test-f" --out "$out" --quiet --center-average 2.5 \
-    --roll-average 5 > "$out.txt"
+  "$EVAL" --model "$R/$run" --data "$D/$data" --out "$out" --quiet "$@" > "$out.txt"
+  # "this model  depth  p ± s  r ± s  y ± s  g ± s": the four means, pitch / roll / yaw / geodesic
   row=$(awk '/^this model /{print $4, $7, $10, $13; exit}' "$out.txt")
-  printf '%s\t%s\t%s\n' "$run" "test-f-27" "$row" >> "$R/summary.tsv"
+  printf '%s\t%s\t%s\n' "$run" "$set" "$row" >> "$R/summary.tsv"
+}
+
+evaluate() { # RUN: the three test sets, and the uniform one with 27 crops
+  local set
+  for set in test-f test-biwi-f test-biwi2-f; do score "$1" "$set" "$set"; done
+  score "$1" test-f-27 test-f --center-average 2.5 --roll-average 5
 }
 
 stage() { # NAME EPOCHS [train flags...]
@@ -124,11 +122,11 @@ dataset train-f 80000 3000..5000 20
 F=(--data "$D/train-f") FF=(--data "$D/train-f" --data "$D/train-f21")
 F3=("${FF[@]}" --data "$D/train-f22")
 
-if [[ "$CHAIN" == short ]]; then
+chain_short() {
   # From scratch at a tenth of the paper's decay, then warm restarts at none on more frames.
   stage T2d 16 "${F[@]}" --crop tilt --weight-decay 5e-5
   dataset train-f21 80000 3000..5000 21
-  X=(--crop tilt --weight-decay 0)
+  local X=(--crop tilt --weight-decay 0)
   stage X1 6 "${FF[@]}" "${X[@]}" --init "$R/T2d" --lr-start 0.01 --lr-end 0.0002
   stage X2 6 "${FF[@]}" "${X[@]}" --init "$R/X1" --lr-start 0.005 --lr-end 0.0001
   dataset train-f22 80000 3000..5000 22
@@ -140,18 +138,21 @@ if [[ "$CHAIN" == short ]]; then
   dataset train-biwi-f 40000 0..200 3 --poses biwi
   stage Xc 6 --data "$D/train-biwi-f" --init "$R/X7" --crop tilt --weight-decay 5e-5 \
     --lr-start 0.005 --lr-end 0.0002
-  exit 0
-fi
+}
 
-stage F2 16 "${F[@]}"
-stage F2w 10 "${F[@]}" --init "$R/F2" --lr-start 0.01 --lr-end 0.0002
-dataset train-f21 80000 3000..5000 21
-stage F2y 10 --data "$D/train-f21" --init "$R/F2w" --lr-start 0.01 --lr-end 0.0002
-stage F2z 6 "${FF[@]}" --init "$R/F2y" --lr-start 0.005 --lr-end 0.0002
-stage TZ 6 "${FF[@]}" --init "$R/F2z" --crop tilt --lr-start 0.01 --lr-end 0.0002
-stage SZ 6 "${FF[@]}" --init "$R/TZ" --lr-start 0.01 --lr-end 0.0002
-stage SZ2 6 "${FF[@]}" --init "$R/SZ" --lr-start 0.005 --lr-end 0.0001
-stage WD 6 "${FF[@]}" --init "$R/SZ2" --weight-decay 5e-5 --lr-start 0.005 --lr-end 0.0001
-stage WD0 6 "${FF[@]}" --init "$R/WD" --weight-decay 0 --lr-start 0.005 --lr-end 0.0001
-dataset train-biwi-f 40000 0..200 3 --poses biwi
-stage WDc 6 --data "$D/train-biwi-f" --init "$R/WD" --weight-decay 5e-5 --lr-start 0.005 --lr-end 0.0002
+chain_long() {
+  stage F2 16 "${F[@]}"
+  stage F2w 10 "${F[@]}" --init "$R/F2" --lr-start 0.01 --lr-end 0.0002
+  dataset train-f21 80000 3000..5000 21
+  stage F2y 10 --data "$D/train-f21" --init "$R/F2w" --lr-start 0.01 --lr-end 0.0002
+  stage F2z 6 "${FF[@]}" --init "$R/F2y" --lr-start 0.005 --lr-end 0.0002
+  stage TZ 6 "${FF[@]}" --init "$R/F2z" --crop tilt --lr-start 0.01 --lr-end 0.0002
+  stage SZ 6 "${FF[@]}" --init "$R/TZ" --lr-start 0.01 --lr-end 0.0002
+  stage SZ2 6 "${FF[@]}" --init "$R/SZ" --lr-start 0.005 --lr-end 0.0001
+  stage WD 6 "${FF[@]}" --init "$R/SZ2" --weight-decay 5e-5 --lr-start 0.005 --lr-end 0.0001
+  stage WD0 6 "${FF[@]}" --init "$R/WD" --weight-decay 0 --lr-start 0.005 --lr-end 0.0001
+  dataset train-biwi-f 40000 0..200 3 --poses biwi
+  stage WDc 6 --data "$D/train-biwi-f" --init "$R/WD" --weight-decay 5e-5 --lr-start 0.005 --lr-end 0.0002
+}
+
+"chain_$CHAIN"

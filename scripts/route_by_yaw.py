@@ -38,6 +38,25 @@ def mae(rows):
     return [sum(abs(r[k] - r["true_" + k]) for r in rows) / n for k in ANGLES]
 
 
+def pick(first, high, low, to_high):
+    """The specialist's row where one is given for the frame's side of the threshold, else the first."""
+    chosen = high if to_high else low
+    return first if chosen is None else chosen
+
+
+def fmt(values, digits=3):
+    return " / ".join(f"{v:.{digits}f}" for v in values)
+
+
+def by_band(rows):
+    """MAE by band of true |yaw|, as eval's by-yaw bands (0-30, 30-60, 60+)."""
+    bands = {}
+    for r in rows:
+        bands.setdefault(min(int(abs(r["true_yaw"]) // 30), 2), []).append(r)
+    names = {0: "0-30", 1: "30-60", 2: "60+"}
+    return "  ".join(f"{names[b]}: {fmt(mae(bands[b]), 2)}" for b in sorted(bands))
+
+
 def main(argv):
     if len(argv) < 4 or argv[1] in ("-h", "--help"):
         sys.exit(__doc__)
@@ -49,19 +68,11 @@ def main(argv):
     except ValueError:
         sys.exit(f"error: thresholds must be numbers of degrees, got {argv[4:]}")
     for t in thresholds:
+        to_high = {i: abs(r["yaw"]) >= t for i, r in first.items()}
         for name, use_high, use_low in (("first", 0, 0), ("high", 1, 0), ("low", 0, 1), ("both", 1, 1)):
-            rows = []
-            for i, r in first.items():
-                routed_high = abs(r["yaw"]) >= t
-                rows.append(high[i] if use_high and routed_high else low[i] if use_low and not routed_high else r)
-            bands = {}
-            for r in rows:
-                bands.setdefault(min(int(abs(r["true_yaw"]) // 30), 2), []).append(r)
-            per_band = "  ".join(
-                f"{b * 30}{'+' if b == 2 else f'-{b * 30 + 30}'}: " + " / ".join(f"{v:.2f}" for v in mae(bands[b]))
-                for b in sorted(bands)
-            )
-            print(f"threshold {t:g}  {name:5}  p / r / y {' / '.join(f'{v:.3f}' for v in mae(rows))}   {per_band}")
+            rows = [pick(first[i], high[i] if use_high else None, low[i] if use_low else None, h)
+                    for i, h in to_high.items()]
+            print(f"threshold {t:g}  {name:5}  p / r / y {fmt(mae(rows))}   {by_band(rows)}")
 
 
 if __name__ == "__main__":
