@@ -974,6 +974,70 @@ mod tests {
     }
 
     #[test]
+    fn angle_weights_scale_each_angles_pull() {
+        use crate::train::{AngleWeights, TrainConfig};
+        let (t, device) = paper_trainee(23);
+        let n = 8;
+        let x = random_inputs(n, &device);
+        let y = targets(n);
+        let weighted = |pitch, roll, yaw| {
+            let cfg =
+                TrainConfig::new().with_angle_weights(Some(AngleWeights { pitch, roll, yaw }));
+            cfg.validate().unwrap();
+            assert!(cfg.loss_has_head());
+            let ty: Vec<[f32; 3]> = y
+                .iter()
+                .map(|v| cfg.loss_target(v.map(|a| a as f64 * 90.0)))
+                .collect();
+            let ex: Vec<Example<'_>> = x.chunks(4096).zip(ty).collect();
+            let head = |f: [f32; 3]| cfg.loss_space(f);
+            let (g, l) =
+                t.gradients_through(&ex[..4], Some(&ex[4..]), 0.5, Some(&head), Penalty::Squared);
+            (g, l.total)
+        };
+        let ex: Vec<Example<'_>> = x.chunks(4096).zip(y.iter().copied()).collect();
+        // Equal weights w: w times the paper's loss and gradient, in every Siamese term.
+        let (g1, StepLoss { total: l1 }) = t.gradients(&ex[..4], Some(&ex[4..]), 0.5);
+        let (g4, l4) = weighted(4.0, 4.0, 4.0);
+        let mut g1x4 = g1.zeros_like();
+        for (d, s) in g1x4.tensors_mut().zip(g1.tensors()) {
+            for (a, b) in d.iter_mut().zip(s) {
+                *a = 4.0 * b;
+            }
+        }
+        assert!(max_rel_diff(&g4, &g1x4) < 1e-4);
+        assert!((l4 - 4.0 * l1).abs() < 1e-4 * l4, "{l4} {l1}");
+        // Only pitch weighed (output 0): the pull of targets whose yaw and roll are the outputs.
+        let (mut tape, mut work) = (Tape::default(), Work::default());
+        let pitch_only: Vec<[f32; 3]> = x
+            .chunks(4096)
+            .zip(&y)
+            .map(|(xi, yi)| {
+                let f = t.forward(xi, &mut tape, &mut work);
+                [yi[0], f[1], f[2]]
+            })
+            .collect();
+        let ep: Vec<Example<'_>> = x.chunks(4096).zip(pitch_only).collect();
+        let (gp, _) = t.gradients(&ep[..4], Some(&ep[4..]), 0.5);
+        let (gw, _) = weighted(1.0, 0.0, 0.0);
+        assert!(max_rel_diff(&gw, &gp) < 1e-4);
+        // Bad weights are refused.
+        for w in [[-1.0, 1.0, 1.0], [0.0, 0.0, 0.0], [f64::NAN, 1.0, 1.0]] {
+            let cfg = TrainConfig::new().with_angle_weights(Some(AngleWeights {
+                pitch: w[0],
+                roll: w[1],
+                yaw: w[2],
+            }));
+            assert!(
+                cfg.validate()
+                    .unwrap_err()
+                    .to_string()
+                    .contains("--angle-weights")
+            );
+        }
+    }
+
+    #[test]
     fn huber_gradients_are_those_of_the_clamped_residuals() {
         // Single loss: Huber's slope at residual d is the squared loss's at clamp(d), so its
         // gradient is the squared loss's on targets f - clamp(f - y).

@@ -62,6 +62,26 @@ pub enum LossOn {
     Angles,
 }
 
+/// Weights of each angle's squared error in the loss (`train --angle-weights P,R,Y`), in every
+/// term alike (`L_cnn1`, `L_cnn2`, `L_siam`). The paper weighs the three equally; a network too
+/// small to fit every pose (sessions 27-28: no generalisation gap) spends its capacity where the
+/// loss pulls, so an angle with room under a goal (yaw) can give some of it to one without
+/// (roll). Taken as a loss space `sqrt(w_k) * angle_k`: the same [`crate::fasttrain::Head`]
+/// path as `--loss-on angles`, so Huber's penalty applies to the weighted residual.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct AngleWeights {
+    pub pitch: f64,
+    pub roll: f64,
+    pub yaw: f64,
+}
+
+impl AngleWeights {
+    /// `sqrt(w)` in the network's output order (pitch, yaw, roll): the loss space's scale.
+    pub fn roots(&self) -> [f32; 3] {
+        [self.pitch, self.yaw, self.roll].map(|w| w.sqrt() as f32)
+    }
+}
+
 /// Learning-rate schedule from `lr_start` to `lr_end` over all epochs, updated every step.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
@@ -122,6 +142,9 @@ pub struct TrainConfig {
     /// many degrees and linear beyond ([`crate::fasttrain::Penalty::Huber`]; fast CPU engine
     /// only); absent (every train.json written before it) is the paper's squared error.
     pub huber_deg: Option<f64>,
+    /// Per-angle loss weights ([`AngleWeights`]; fast CPU engine only); absent (every
+    /// train.json written before it) is the paper's equal weighting.
+    pub angle_weights: Option<AngleWeights>,
 }
 
 impl TrainConfig {
@@ -130,6 +153,51 @@ impl TrainConfig {
     pub fn loss_through_decode(&self) -> bool {
         self.loss_on.unwrap_or_default() == LossOn::Angles
             && self.model.pose_target() != PoseTarget::Euler
+    }
+
+    /// Whether the loss is taken in a space other than the outputs' (a decode, angle weights, or
+    /// both): the fast engine's [`crate::fasttrain::Head`] path.
+    pub fn loss_has_head(&self) -> bool {
+        self.loss_through_decode() || self.angle_weights.is_some()
+    }
+
+    /// The loss space's value of outputs `y` and its Jacobian `J[k][m] = d value_k / d y_m`:
+    /// the decoded angles where the loss is on them ([`HeadPoseNetConfig::angles_and_jacobian`]),
+    /// else the outputs, each component times `sqrt` of its angle weight.
+    pub fn loss_space(&self, y: [f32; 3]) -> ([f32; 3], [[f32; 3]; 3]) {
+        let (v, j) = if self.loss_through_decode() {
+            self.model.angles_and_jacobian(y)
+        } else {
+            let id = std::array::from_fn(|k| std::array::from_fn(|m| f32::from(k == m)));
+            (y, id)
+        };
+        match self.angle_weights {
+            None => (v, j),
+            Some(w) => {
+                let r = w.roots();
+                (
+                    std::array::from_fn(|k| r[k] * v[k]),
+                    std::array::from_fn(|k| j[k].map(|x| r[k] * x)),
+                )
+            }
+        }
+    }
+
+    /// A frame's target in the loss space of [`TrainConfig::loss_space`], from its pose as the
+    /// crop sees it (degrees).
+    pub fn loss_target(&self, angles_deg: [f64; 3]) -> [f32; 3] {
+        let t = if self.loss_through_decode() {
+            angles_deg.map(|v| (v / self.model.angle_scale_deg) as f32)
+        } else {
+            self.model.encode(angles_deg)
+        };
+        match self.angle_weights {
+            None => t,
+            Some(w) => {
+                let r = w.roots();
+                std::array::from_fn(|k| r[k] * t[k])
+            }
+        }
     }
 
     /// The penalty on each residual, in the outputs' units (degrees / the angle scale).
@@ -194,6 +262,23 @@ impl TrainConfig {
             && !(d.is_finite() && d > 0.0)
         {
             bail!("--huber must be a positive number of degrees (got {d})");
+        }
+        if let Some(w) = self.angle_weights {
+            let v = [w.pitch, w.roll, w.yaw];
+            if !v.iter().all(|x| x.is_finite() && *x >= 0.0) || v.iter().all(|&x| x == 0.0) {
+                bail!(
+                    "--angle-weights must be three finite weights >= 0, not all 0 (got {}, {}, {})",
+                    w.pitch,
+                    w.roll,
+                    w.yaw
+                );
+            }
+            if self.model.pose_target() != PoseTarget::Euler && !self.loss_through_decode() {
+                bail!(
+                    "--angle-weights weigh the Euler angles: with --target rotation-vector use \
+                     --loss-on angles"
+                );
+            }
         }
         Ok(())
     }
@@ -329,22 +414,11 @@ fn augmented(store: &CropStore, idx: &[usize], aug: &AugmentConfig, seed: u64) -
         .collect()
 }
 
-/// Training targets of frames `idx`: the encoded pose as the crop sees it
-/// ([`CropStore::view_angles`], [`HeadPoseNetConfig::encode`]), or
-/// the scaled Euler angles where the loss is taken on decoded angles
-/// ([`TrainConfig::loss_through_decode`]; [`HeadPoseNetConfig::angles_and_jacobian`]'s space).
+/// Training targets of frames `idx`: the pose as the crop sees it
+/// ([`CropStore::view_angles`]) in the loss space ([`TrainConfig::loss_target`]).
 fn target_rows(store: &CropStore, idx: &[usize], cfg: &TrainConfig) -> Vec<[f32; 3]> {
-    let scale = cfg.model.angle_scale_deg;
-    let through = cfg.loss_through_decode();
     idx.iter()
-        .map(|&i| {
-            let a = store.view_angles(i);
-            if through {
-                a.map(|v| (v / scale) as f32)
-            } else {
-                cfg.model.encode(a)
-            }
-        })
+        .map(|&i| cfg.loss_target(store.view_angles(i)))
         .collect()
 }
 
@@ -399,9 +473,9 @@ impl Learner {
                     (Some(x), Some(y)) => Some(x.chunks_exact(px).zip(y.iter().copied()).collect()),
                     _ => None,
                 };
-                let head = |y: [f32; 3]| cfg.model.angles_and_jacobian(y);
+                let head = |y: [f32; 3]| cfg.loss_space(y);
                 let head: Option<&crate::fasttrain::Head<'_>> =
-                    cfg.loss_through_decode().then_some(&head);
+                    cfg.loss_has_head().then_some(&head);
                 let (g, loss) =
                     t.gradients_through(&e1, e2.as_deref(), loss_scale, head, cfg.penalty());
                 check(loss.total)?;
@@ -631,6 +705,9 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
     }
     if engine == Engine::Burn && cfg.huber_deg.is_some() {
         bail!("--huber runs on the fast CPU engine only (--backend flex, --engine fast)");
+    }
+    if engine == Engine::Burn && cfg.angle_weights.is_some() {
+        bail!("--angle-weights runs on the fast CPU engine only (--backend flex, --engine fast)");
     }
     if opts.progress {
         eprintln!(

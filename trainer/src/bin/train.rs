@@ -11,7 +11,8 @@ use headpose_train::infer::Engine;
 use headpose_train::model::PoseTarget;
 use headpose_train::preprocess::CropGeometry;
 use headpose_train::train::{
-    LossOn, LossReduction, LrSchedule, TrainOptions, TrainOutcome, init_model_config, train,
+    AngleWeights, LossOn, LossReduction, LrSchedule, TrainOptions, TrainOutcome, init_model_config,
+    train,
 };
 use headpose_train::{BackendKind, HeadPoseNetConfig, TrainConfig};
 
@@ -99,6 +100,12 @@ struct Args {
     /// errors pull no harder than one DEG off (fast CPU engine only).
     #[arg(long, value_name = "DEG")]
     huber: Option<f64>,
+    /// Weigh each angle's squared error in the loss (every term alike), in the order of eval's
+    /// tables: pitch, roll, yaw [default: 1,1,1, the paper's]. The network cannot fit every
+    /// pose, so this moves its accuracy between the angles: e.g. 1.2,1.4,0.4 gives yaw's room
+    /// under a goal to roll (fast CPU engine only).
+    #[arg(long, value_name = "P,R,Y")]
+    angle_weights: Option<String>,
     #[arg(long, default_value_t = 42)]
     seed: u64,
     /// Use at most N frames of each dataset folder (evenly spaced).
@@ -230,6 +237,13 @@ fn run(a: Args) -> Result<()> {
     if let Some(c) = a.crop {
         model.crop = Some(c);
     }
+    let angle_weights = match &a.angle_weights {
+        None => None,
+        Some(s) => {
+            let [pitch, roll, yaw] = headpose_train::args::numbers::<3>(s, "--angle-weights")?;
+            Some(AngleWeights { pitch, roll, yaw })
+        }
+    };
     let cfg = TrainConfig::new()
         .with_model(model)
         .with_augment(augment)
@@ -248,7 +262,8 @@ fn run(a: Args) -> Result<()> {
         .with_max_frames(a.max_frames)
         // The default stays absent in train.json, so runs written before the flag still resume.
         .with_loss_on((a.loss_on != LossOn::Outputs).then_some(a.loss_on))
-        .with_huber_deg(a.huber);
+        .with_huber_deg(a.huber)
+        .with_angle_weights(angle_weights);
     let base = TrainOptions {
         out: a.out.clone(),
         backend: a.backend,
