@@ -440,6 +440,16 @@ fn a_wider_network_trains_restarts_onto_the_rotation_vector_and_evaluates() {
     assert!(err.contains("--huber"), "{err}");
     let err = fails("train", &[plain, &["--weight-decay=-1"]].concat());
     assert!(err.contains("--weight-decay"), "{err}");
+    // So have per-angle loss weights; they must be three weights, not all 0, on Euler angles.
+    for bad in [
+        &["--angle-weights", "1,1,1", "--engine", "burn"][..],
+        &["--angle-weights", "1,2"],
+        &["--angle-weights", "0,0,0"],
+        &["--angle-weights", "1,1,1", "--target", "rotation-vector"],
+    ] {
+        let err = fails("train", &[plain, bad].concat());
+        assert!(err.contains("--angle-weights"), "{bad:?}: {err}");
+    }
     assert!(!burn.exists(), "a refused run left {}", burn.display());
     let other = tmp.path().join("other");
     let mut bad = vec!["--synthetic", "--data", s(&data), "--init", s(&run)];
