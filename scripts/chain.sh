@@ -42,7 +42,13 @@
 #                                                           27 crops 1.96 / 2.17 / 1.45  (sessions 27, 28)
 #   X3   X2 + 5 epochs on 240k                              uniform 2.04 / 2.26 / 1.51,
 #                                                           27 crops 1.93 / 2.12 / 1.44  (session 27)
-#   X4-X7, Xc: not yet measured (session 27's machine was lost during X4)
+#   X4   X3 + 5 epochs, lr 0.003 -> 0.00005                uniform 2.01 / 2.24 / 1.50,
+#                                                           27 crops 1.91 / 2.10 / 1.42  (session 29)
+#   X5   X4 + 5 epochs                                      uniform 2.00 / 2.22 / 1.49,
+#                                                           27 crops 1.89 / 2.08 / 1.41  (session 29)
+#   X6   X5 + 5 epochs, lr 0.002 -> 0.00003                uniform 1.98 / 2.21 / 1.48,
+#                                                           27 crops 1.88 / 2.07 / 1.41  (session 29)
+#   X7, Xc: not yet measured
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
