@@ -48,7 +48,9 @@
 #                                                           27 crops 1.89 / 2.08 / 1.41  (session 29)
 #   X6   X5 + 5 epochs, lr 0.002 -> 0.00003                uniform 1.98 / 2.21 / 1.48,
 #                                                           27 crops 1.88 / 2.07 / 1.41  (session 29)
-#   X7, Xc: not yet measured
+#   X7   X6 + 5 epochs                                      uniform 1.97 / 2.19 / 1.47,
+#                                                           27 crops 1.87 / 2.06 / 1.40  (session 29)
+#   Xc: not yet measured
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
