@@ -162,15 +162,11 @@ impl TrainConfig {
     }
 
     /// The loss space's value of outputs `y` and its Jacobian `J[k][m] = d value_k / d y_m`:
-    /// the decoded angles where the loss is on them ([`HeadPoseNetConfig::angles_and_jacobian`]),
-    /// else the outputs, each component times `sqrt` of its angle weight.
+    /// the scaled Euler angles ([`HeadPoseNetConfig::angles_and_jacobian`], the outputs
+    /// themselves on the Euler target; `validate` refuses weights on other outputs), each
+    /// component times `sqrt` of its angle weight.
     pub fn loss_space(&self, y: [f32; 3]) -> ([f32; 3], [[f32; 3]; 3]) {
-        let (v, j) = if self.loss_through_decode() {
-            self.model.angles_and_jacobian(y)
-        } else {
-            let id = std::array::from_fn(|k| std::array::from_fn(|m| f32::from(k == m)));
-            (y, id)
-        };
+        let (v, j) = self.model.angles_and_jacobian(y);
         match self.angle_weights {
             None => (v, j),
             Some(w) => {
