@@ -83,6 +83,23 @@ fn gen_train_eval_predict() {
         (warmed - cold).abs() < 0.05 * cold,
         "warm start {warmed} vs its init {cold}"
     );
+    // A wider network starts from the trained one widened: it computes what its init did.
+    let wide = tmp.path().join("wide");
+    let mut wide_args = warm_args.clone();
+    wide_args[6] = s(&wide);
+    wide_args.extend(["--features", "150", "--hidden", "100"]);
+    ok("train", &wide_args);
+    let model: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(wide.join("model.json")).unwrap()).unwrap();
+    assert_eq!(
+        (model["features"].as_u64(), model["hidden"].as_u64()),
+        (Some(150), Some(100))
+    );
+    let widened = best(&wide);
+    assert!(
+        (widened - cold).abs() < 0.05 * cold,
+        "widened start {widened} vs its init {cold}"
+    );
 
     let eval_out = tmp.path().join("eval");
     let table = ok(
@@ -460,8 +477,9 @@ fn a_wider_network_trains_restarts_onto_the_rotation_vector_and_evaluates() {
         "1",
         "--quiet",
         "--filters",
-        "13",
+        "11",
     ]);
+    // A narrower network than the init's (a wider one would start from it widened).
     let err = fails("train", &bad);
     assert!(err.contains("another network"), "{err}");
     let err = fails("train", &[&args[..], &["--filters", "0"]].concat());

@@ -309,6 +309,104 @@ impl Params {
         }
         Ok(out)
     }
+
+    /// Layer `layer` with `cout` outputs computing the same function (Net2WiderNet, Chen,
+    /// Goodfellow and Shlens 2016), so that a wider network starts where a trained narrower one
+    /// ended instead of from scratch: each new unit copies an existing unit (picked at random)
+    /// and every copy's outgoing weights in the next layer are divided among its copies. tanh
+    /// and max-pool act per channel, so the copies' activations are the originals'. Copies would
+    /// stay copies under gradient descent, so each new unit's incoming weights get Gaussian noise
+    /// of `noise` times the layer's weight standard deviation (0: the function exactly). The
+    /// units copied depend on `seed` alone, the noise on `seed` and `noise`.
+    pub fn widened(&self, layer: usize, cout: usize, noise: f32, seed: u64) -> Result<Params> {
+        use rand::{Rng, SeedableRng};
+        use rand_distr::Distribution;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let mut noise_rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x6e6f_6973_6521);
+        let Some(&sh) = self.shapes.get(layer) else {
+            bail!("no layer {} to widen", layer + 1);
+        };
+        if layer + 1 >= self.shapes.len() {
+            bail!("the output layer has its 3 outputs and cannot be widened");
+        }
+        if cout < sh.cout {
+            bail!(
+                "layer {}: {cout} outputs would narrow its {}",
+                layer + 1,
+                sh.cout
+            );
+        }
+        let old = sh.cout;
+        let source: Vec<usize> = (0..cout)
+            .map(|j| if j < old { j } else { rng.random_range(0..old) })
+            .collect();
+        let mut copies = vec![0usize; old];
+        for &s in &source {
+            copies[s] += 1;
+        }
+        let w = &self.w[layer];
+        let n = w.len().max(1) as f64;
+        let mean = w.iter().map(|&v| v as f64).sum::<f64>() / n;
+        let sd = (w.iter().map(|&v| (v as f64 - mean).powi(2)).sum::<f64>() / n).sqrt();
+        let gauss = rand_distr::Normal::new(0.0, (noise as f64 * sd).max(0.0))
+            .map_err(|e| anyhow::anyhow!("noise {noise}: {e}"))?;
+        let kkc = sh.k * sh.k * sh.cin;
+        let mut p = self.clone();
+        p.shapes[layer].cout = cout;
+        p.w[layer] = source
+            .iter()
+            .enumerate()
+            .flat_map(|(j, &s)| {
+                let row = &w[s * kkc..(s + 1) * kkc];
+                let fresh = j >= old && noise > 0.0;
+                row.iter()
+                    .map(|&v| {
+                        if fresh {
+                            v + gauss.sample(&mut noise_rng) as f32
+                        } else {
+                            v
+                        }
+                    })
+                    .collect::<Vec<_>>()
+            })
+            .collect();
+        p.b[layer] = source.iter().map(|&s| self.b[layer][s]).collect();
+        // The next layer reads input channel j as the old channel source[j], shared among its
+        // copies: [co][ky][kx][ci] with ci fastest.
+        let next = self.shapes[layer + 1];
+        p.shapes[layer + 1].cin = cout;
+        let taps = next.cout * next.k * next.k;
+        let (wn, copies, source) = (&self.w[layer + 1], &copies, &source);
+        p.w[layer + 1] = (0..taps)
+            .flat_map(|t| {
+                source
+                    .iter()
+                    .map(move |&s| wn[t * old + s] / copies[s] as f32)
+            })
+            .collect();
+        p.sizes()?;
+        Ok(p)
+    }
+
+    /// These parameters widened ([`Params::widened`]) to `cfg`'s widths, layer by layer (layer
+    /// `l` from seed `seed + l`).
+    pub fn widened_to(&self, cfg: &HeadPoseNetConfig, noise: f32, seed: u64) -> Result<Params> {
+        let widths = [
+            cfg.filters,
+            cfg.filters,
+            cfg.filters,
+            cfg.filters,
+            cfg.features,
+            cfg.hidden,
+        ];
+        let mut p = self.clone();
+        for (l, &c) in widths.iter().enumerate() {
+            if c != p.shapes[l].cout {
+                p = p.widened(l, c, noise, seed.wrapping_add(l as u64))?;
+            }
+        }
+        Ok(p)
+    }
 }
 
 /// One layer with its weights in blocks of [`L`] output channels (zero-padded).
@@ -929,6 +1027,50 @@ mod tests {
             worst <= 1e-7,
             "vector tanh differs from the scalar one by {worst}"
         );
+    }
+
+    #[test]
+    fn widening_keeps_the_function_and_noise_breaks_the_copies() {
+        let device = Device::flex();
+        device.seed(7);
+        let cfg = HeadPoseNetConfig::new();
+        let narrow = Params::from_burn(&cfg.init(&device), &cfg).unwrap();
+        let wide_cfg = HeadPoseNetConfig::new()
+            .with_filters(37)
+            .with_features(240)
+            .with_hidden(100);
+        assert!(cfg.widens_to(&wide_cfg) && !wide_cfg.widens_to(&cfg) && !cfg.widens_to(&cfg));
+        let x: Vec<f32> = (0..3 * 64 * 64)
+            .map(|i| ((i * 7919 % 1000) as f32 / 500.0 - 1.0) * 1.5)
+            .collect();
+        let want = FastNet::from_params(&narrow).unwrap().forward_batch(&x);
+        let exact = narrow.widened_to(&wide_cfg, 0.0, 1).unwrap();
+        let widths: Vec<usize> = exact.shapes.iter().map(|s| s.cout).collect();
+        assert_eq!(widths, [37, 37, 37, 37, 240, 100, 3]);
+        let diff = |p: &Params| {
+            let got = FastNet::from_params(p).unwrap().forward_batch(&x);
+            got.iter()
+                .flatten()
+                .zip(want.iter().flatten())
+                .fold(0.0f32, |m, (a, b)| m.max((a - b).abs()))
+        };
+        assert!(
+            diff(&exact) < 1e-5,
+            "widened without noise: {}",
+            diff(&exact)
+        );
+        // It also survives the round trip through a burn module of the wider architecture.
+        let back = Params::from_burn(&exact.to_burn(wide_cfg.init(&device)), &wide_cfg).unwrap();
+        assert_eq!(back, exact);
+        let noisy = narrow.widened_to(&wide_cfg, 0.05, 1).unwrap();
+        let d = diff(&noisy);
+        assert!(d > 0.0 && d < 0.05, "noise 0.05 moved the outputs by {d}");
+        // The new units are no longer exact copies; the old ones are untouched.
+        let kkc = 25 * 37;
+        assert_eq!(noisy.w[1][..30 * kkc], exact.w[1][..30 * kkc]);
+        assert_ne!(noisy.w[1][30 * kkc..], exact.w[1][30 * kkc..]);
+        assert!(narrow.widened(6, 4, 0.0, 1).is_err());
+        assert!(exact.widened(0, 30, 0.0, 1).is_err());
     }
 
     fn burn_forward(net: &HeadPoseNet, x: &[f32], n: usize, device: &Device) -> Vec<f32> {

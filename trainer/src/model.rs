@@ -177,6 +177,19 @@ impl HeadPoseNetConfig {
         )
     }
 
+    /// `wider` is this network with some of its widths (filters, features, hidden units) larger
+    /// and none smaller: a run of it can start from this one's weights widened
+    /// ([`crate::infer::Params::widened_to`]).
+    pub fn widens_to(&self, wider: &Self) -> bool {
+        let (a, b) = (
+            [self.filters, self.features, self.hidden],
+            [wider.filters, wider.features, wider.hidden],
+        );
+        (self.input_size, self.angle_scale_deg) == (wider.input_size, wider.angle_scale_deg)
+            && a.iter().zip(&b).all(|(x, y)| x <= y)
+            && a != b
+    }
+
     /// Multiply-adds of one forward pass.
     pub fn multiply_adds(&self) -> u64 {
         let s = self.sizes().map(|v| v as u64);

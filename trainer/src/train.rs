@@ -831,7 +831,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
     device.seed(cfg.seed);
     let mut net = cfg.model.init(&ad);
     if let Some(init) = &opts.init {
-        net = load_init(net, &cfg.model, init)?;
+        net = load_init(net, &cfg.model, init, cfg.seed)?;
     }
     let mut learner = match engine {
         Engine::Fast => Learner::Fast {
@@ -1008,21 +1008,41 @@ pub fn init_model_config(init: &Path) -> Result<HeadPoseNetConfig> {
         .with_context(|| format!("reading {} (the model to start from)", cfg_path.display()))
 }
 
+/// Noise on a widened network's new units, in units of their layer's weight standard deviation:
+/// enough for the copies to drift apart under SGD, small next to the weights they copy.
+pub const WIDEN_NOISE: f32 = 0.01;
+
 /// Start weights for fine-tuning: `init` is a run folder (its best.bpk) or a .bpk file; the
-/// model.json beside it must describe the same network.
-fn load_init(net: HeadPoseNet, model: &HeadPoseNetConfig, init: &Path) -> Result<HeadPoseNet> {
+/// model.json beside it must describe the same network, or a narrower one, which is widened to
+/// this run's widths keeping its function ([`Params::widened_to`], noise [`WIDEN_NOISE`] drawn
+/// from `seed`).
+fn load_init(
+    net: HeadPoseNet,
+    model: &HeadPoseNetConfig,
+    init: &Path,
+    seed: u64,
+) -> Result<HeadPoseNet> {
     let theirs = init_model_config(init)?;
     let (dir, file) = init_paths(init);
-    if !theirs.same_network(model) {
+    let load = |net: HeadPoseNet| {
+        net.try_load_file(&file)
+            .map_err(|e| anyhow::anyhow!("{e}"))
+            .with_context(|| format!("loading start weights {}", file.display()))
+    };
+    if theirs.same_network(model) {
+        return load(net);
+    }
+    if !theirs.widens_to(model) {
         bail!(
             "{} describes another network than this run's ({theirs:?} against {model:?}): \
-             fine-tune with the same model settings",
+             fine-tune with the same model settings, or wider ones",
             dir.join(MODEL_CONFIG).display()
         );
     }
-    net.try_load_file(&file)
-        .map_err(|e| anyhow::anyhow!("{e}"))
-        .with_context(|| format!("loading start weights {}", file.display()))
+    let device = net.conv1.weight.val().device();
+    let narrow = load(theirs.init(&device))?;
+    let wide = Params::from_burn(&narrow, &theirs)?.widened_to(model, WIDEN_NOISE, seed)?;
+    Ok(wide.to_burn(net))
 }
 
 /// Training loss and validation MAE per epoch.

@@ -39,7 +39,9 @@ struct Args {
     /// Start from this run's weights (its best.bpk, or a .bpk beside its model.json). With
     /// --finetune: fine-tune it instead of pre-training here. With --synthetic alone: train it
     /// further on --data with this command's schedule (a warm restart, e.g. a lower
-    /// --lr-start for more epochs of a finished run).
+    /// --lr-start for more epochs of a finished run). With --filters, --features or --hidden
+    /// above the run's, its network is widened first, keeping what it computes (each new unit
+    /// a copy of a trained one, the copies sharing its outgoing weights; Net2WiderNet).
     #[arg(long, value_name = "RUN")]
     init: Option<PathBuf>,
     /// Epochs of fine-tuning.
