@@ -310,14 +310,16 @@ impl Params {
         Ok(out)
     }
 
-    /// Layer `layer` with `cout` outputs computing the same function (Net2WiderNet, Chen,
-    /// Goodfellow and Shlens 2016), so that a wider network starts where a trained narrower one
-    /// ended instead of from scratch: each new unit copies an existing unit (picked at random)
-    /// and every copy's outgoing weights in the next layer are divided among its copies. tanh
-    /// and max-pool act per channel, so the copies' activations are the originals'. Copies would
-    /// stay copies under gradient descent, so each new unit's incoming weights get Gaussian noise
-    /// of `noise` times the layer's weight standard deviation (0: the function exactly). The
-    /// units copied depend on `seed` alone, the noise on `seed` and `noise`.
+    /// Layer `layer` with `cout` outputs computing the same function, so that a wider network
+    /// starts where a trained narrower one ended instead of from scratch. Each new unit's
+    /// incoming weights and bias are those of an existing unit (picked at random) plus Gaussian
+    /// noise of `noise` times the layer's weight standard deviation, and its outgoing weights in
+    /// the next layer are zero: the outputs are exactly the narrower network's, whatever the
+    /// noise. Unlike Net2WiderNet's split copies (Chen, Goodfellow and Shlens 2016), which
+    /// share their original's gradient and so stay near-copies (session 30's W8 with them: the
+    /// narrower network's validation error after an epoch), the new units differ from the start and their outgoing weights get
+    /// their own gradient at the first step. The units copied depend on `seed` alone, the noise
+    /// on `seed` and `noise`.
     pub fn widened(&self, layer: usize, cout: usize, noise: f32, seed: u64) -> Result<Params> {
         use rand::{Rng, SeedableRng};
         use rand_distr::Distribution;
@@ -340,10 +342,6 @@ impl Params {
         let source: Vec<usize> = (0..cout)
             .map(|j| if j < old { j } else { rng.random_range(0..old) })
             .collect();
-        let mut copies = vec![0usize; old];
-        for &s in &source {
-            copies[s] += 1;
-        }
         let w = &self.w[layer];
         let n = w.len().max(1) as f64;
         let mean = w.iter().map(|&v| v as f64).sum::<f64>() / n;
@@ -371,19 +369,20 @@ impl Params {
             })
             .collect();
         p.b[layer] = source.iter().map(|&s| self.b[layer][s]).collect();
-        // The next layer reads input channel j as the old channel source[j], shared among its
-        // copies: [co][ky][kx][ci] with ci fastest.
+        // The next layer reads the old channels as before and the new ones with weight 0:
+        // [co][ky][kx][ci] with ci fastest.
         let next = self.shapes[layer + 1];
         p.shapes[layer + 1].cin = cout;
-        let taps = next.cout * next.k * next.k;
-        let (wn, copies, source) = (&self.w[layer + 1], &copies, &source);
-        p.w[layer + 1] = (0..taps)
-            .flat_map(|t| {
-                source
-                    .iter()
-                    .map(move |&s| wn[t * old + s] / copies[s] as f32)
+        let wn = &self.w[layer + 1];
+        p.w[layer + 1] = wn
+            .chunks(old)
+            .flat_map(|taps| {
+                taps.iter()
+                    .copied()
+                    .chain(std::iter::repeat_n(0.0, cout - old))
             })
             .collect();
+        debug_assert_eq!(p.w[layer + 1].len(), next.cout * next.k * next.k * cout);
         p.sizes()?;
         Ok(p)
     }
@@ -1030,7 +1029,7 @@ mod tests {
     }
 
     #[test]
-    fn widening_keeps_the_function_and_noise_breaks_the_copies() {
+    fn widening_keeps_the_function_with_new_units_that_differ() {
         let device = Device::flex();
         device.seed(7);
         let cfg = HeadPoseNetConfig::new();
@@ -1062,10 +1061,9 @@ mod tests {
         // It also survives the round trip through a burn module of the wider architecture.
         let back = Params::from_burn(&exact.to_burn(wide_cfg.init(&device)), &wide_cfg).unwrap();
         assert_eq!(back, exact);
-        let noisy = narrow.widened_to(&wide_cfg, 0.05, 1).unwrap();
-        let d = diff(&noisy);
-        assert!(d > 0.0 && d < 0.05, "noise 0.05 moved the outputs by {d}");
-        // The new units are no longer exact copies; the old ones are untouched.
+        let noisy = narrow.widened_to(&wide_cfg, 0.5, 1).unwrap();
+        assert!(diff(&noisy) < 1e-5, "widened with noise: {}", diff(&noisy));
+        // The new units are not copies of the old ones; the old ones are untouched.
         let kkc = 25 * 37;
         assert_eq!(noisy.w[1][..30 * kkc], exact.w[1][..30 * kkc]);
         assert_ne!(noisy.w[1][30 * kkc..], exact.w[1][30 * kkc..]);

@@ -1009,8 +1009,9 @@ pub fn init_model_config(init: &Path) -> Result<HeadPoseNetConfig> {
 }
 
 /// Noise on a widened network's new units, in units of their layer's weight standard deviation:
-/// enough for the copies to drift apart under SGD, small next to the weights they copy.
-pub const WIDEN_NOISE: f32 = 0.01;
+/// they start as noisy copies of trained units, as different from them as from each other (their
+/// outgoing weights start at zero, so the noise does not change what the network computes).
+pub const WIDEN_NOISE: f32 = 1.0;
 
 /// Start weights for fine-tuning: `init` is a run folder (its best.bpk) or a .bpk file; the
 /// model.json beside it must describe the same network, or a narrower one, which is widened to

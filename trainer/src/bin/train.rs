@@ -41,7 +41,7 @@ struct Args {
     /// further on --data with this command's schedule (a warm restart, e.g. a lower
     /// --lr-start for more epochs of a finished run). With --filters, --features or --hidden
     /// above the run's, its network is widened first, keeping what it computes (each new unit
-    /// a copy of a trained one, the copies sharing its outgoing weights; Net2WiderNet).
+    /// a noisy copy of a trained one whose outgoing weights start at zero).
     #[arg(long, value_name = "RUN")]
     init: Option<PathBuf>,
     /// Epochs of fine-tuning.
