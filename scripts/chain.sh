@@ -11,9 +11,9 @@
 #                 long: the paper's decay until SZ2, as sessions 20-25 ran it
 #   --work DIR    where D/ (datasets) and R/ (runs) go (default ./chain-work, git-ignored)
 #   --meshes DIR  the ICT FaceKit folder (default ../shared/meshes/ict-facekit)
-#   --until STAGE stop after this stage (default: the chain's last uniform-pose stage, X7 or WD0);
+#   --until STAGE stop after this stage (default: the chain's last uniform-pose stage, X8 or WD0);
 #                 stages, in order:
-#                 short: T2d X1 X2 X3 X4 X5 X6 X7 Xc
+#                 short: T2d X1 X2 X3 X4 X5 X6 X7 X8 Xc
 #                 long:  F2 F2w F2y F2z TZ SZ SZ2 WD WD0 WDc
 #   --smoke       every count / 400 and every stage 1 epoch: checks that the recipe runs (minutes)
 #   --threads N   training threads (default 2, as every recorded run)
@@ -50,7 +50,11 @@
 #                                                           27 crops 1.88 / 2.07 / 1.41  (session 29)
 #   X7   X6 + 5 epochs                                      uniform 1.97 / 2.19 / 1.47,
 #                                                           27 crops 1.87 / 2.06 / 1.40  (session 29)
+#   X8   X7 + 5 epochs                                      uniform 1.96 / 2.18 / 1.47,
+#                                                           27 crops 1.86 / 2.05 / 1.39  (session 30)
 #   Xc: not yet measured
+#   (Not a stage: X7 widened, `train ... --init X7 --filters 40 --features 160 --hidden 112`
+#   with X8's flags, W8 in trainer/README.md's session 30, 27 crops 1.86 / 2.04 / 1.39.)
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -70,7 +74,7 @@ while [[ $# -gt 0 ]]; do
   esac
 done
 case "$CHAIN" in
-  short) STAGES=(T2d X1 X2 X3 X4 X5 X6 X7 Xc) LAST=X7 ;;
+  short) STAGES=(T2d X1 X2 X3 X4 X5 X6 X7 X8 Xc) LAST=X8 ;;
   long) STAGES=(F2 F2w F2y F2z TZ SZ SZ2 WD WD0 WDc) LAST=WD0 ;;
   *) echo "error: --chain '$CHAIN' is not short or long" >&2; exit 2 ;;
 esac
@@ -143,8 +147,9 @@ chain_short() {
   stage X5 5 "${F3[@]}" "${X[@]}" --init "$R/X4" --lr-start 0.003 --lr-end 0.00005
   stage X6 5 "${F3[@]}" "${X[@]}" --init "$R/X5" --lr-start 0.002 --lr-end 0.00003
   stage X7 5 "${F3[@]}" "${X[@]}" --init "$R/X6" --lr-start 0.002 --lr-end 0.00003
+  stage X8 5 "${F3[@]}" "${X[@]}" --init "$R/X7" --lr-start 0.002 --lr-end 0.00003
   dataset train-biwi-f 40000 0..200 3 --poses biwi
-  stage Xc 6 --data "$D/train-biwi-f" --init "$R/X7" --crop tilt --weight-decay 5e-5 \
+  stage Xc 6 --data "$D/train-biwi-f" --init "$R/X8" --crop tilt --weight-decay 5e-5 \
     --lr-start 0.005 --lr-end 0.0002
 }
 
