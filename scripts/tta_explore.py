@@ -23,12 +23,19 @@ def numbers(text):
     return [float(v) for v in text.split(",") if v.strip()]
 
 
+def cache_name(path):
+    """A folder name for `path` that two runs (or datasets) of the same name elsewhere do not share."""
+    return os.path.abspath(path).strip(os.sep).replace(os.sep, "_")
+
+
 def crop(args, model, dx, dy, dz, roll):
-    name = os.path.basename(os.path.normpath(model))
     key = f"{dx:g}_{dy:g}_{dz:g}_{roll:g}"
-    out = os.path.join(args.cache, name, os.path.basename(os.path.normpath(args.data)), key)
+    out = os.path.join(args.cache, cache_name(model), cache_name(args.data), key)
     path = os.path.join(out, "predictions.csv")
-    if not os.path.exists(path):
+    weights = os.path.join(model, "best.bpk") if os.path.isdir(model) else model
+    stale = os.path.exists(path) and os.path.exists(weights) and \
+        os.path.getmtime(path) < os.path.getmtime(weights)
+    if stale or not os.path.exists(path):
         os.makedirs(out, exist_ok=True)
         cmd = [args.eval, "--model", model, "--data", args.data, "--out", out, "--quiet",
                "--center-offset", f"{dx},{dy},{dz}", "--roll", f"{roll}"]

@@ -86,7 +86,8 @@ fn gen_train_eval_predict() {
     // A wider network starts from the trained one widened: it computes what its init did.
     let wide = tmp.path().join("wide");
     let mut wide_args = warm_args.clone();
-    wide_args[6] = s(&wide);
+    let out_at = wide_args.iter().position(|a| *a == "--out").unwrap() + 1;
+    wide_args[out_at] = s(&wide);
     wide_args.extend(["--features", "150", "--hidden", "100"]);
     ok("train", &wide_args);
     let model: serde_json::Value =

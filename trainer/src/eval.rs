@@ -174,7 +174,7 @@ pub struct MeanStd {
     pub std: f64,
 }
 
-fn mean_std(v: &[f64]) -> MeanStd {
+pub(crate) fn mean_std(v: &[f64]) -> MeanStd {
     let n = v.len().max(1) as f64;
     let mean = v.iter().sum::<f64>() / n;
     let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n;

@@ -323,8 +323,6 @@ impl Params {
     pub fn widened(&self, layer: usize, cout: usize, noise: f32, seed: u64) -> Result<Params> {
         use rand::{Rng, SeedableRng};
         use rand_distr::Distribution;
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-        let mut noise_rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x6e6f_6973_6521);
         let Some(&sh) = self.shapes.get(layer) else {
             bail!("no layer {} to widen", layer + 1);
         };
@@ -339,35 +337,28 @@ impl Params {
             );
         }
         let old = sh.cout;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         let source: Vec<usize> = (0..cout)
             .map(|j| if j < old { j } else { rng.random_range(0..old) })
             .collect();
         let w = &self.w[layer];
-        let n = w.len().max(1) as f64;
-        let mean = w.iter().map(|&v| v as f64).sum::<f64>() / n;
-        let sd = (w.iter().map(|&v| (v as f64 - mean).powi(2)).sum::<f64>() / n).sqrt();
+        let sd = crate::eval::mean_std(&w.iter().map(|&v| v as f64).collect::<Vec<_>>()).std;
         let gauss = rand_distr::Normal::new(0.0, (noise as f64 * sd).max(0.0))
             .map_err(|e| anyhow::anyhow!("noise {noise}: {e}"))?;
+        let mut noise_rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x6e6f_6973_6521);
         let kkc = sh.k * sh.k * sh.cin;
         let mut p = self.clone();
         p.shapes[layer].cout = cout;
-        p.w[layer] = source
-            .iter()
-            .enumerate()
-            .flat_map(|(j, &s)| {
-                let row = &w[s * kkc..(s + 1) * kkc];
-                let fresh = j >= old && noise > 0.0;
-                row.iter()
-                    .map(|&v| {
-                        if fresh {
-                            v + gauss.sample(&mut noise_rng) as f32
-                        } else {
-                            v
-                        }
-                    })
-                    .collect::<Vec<_>>()
-            })
-            .collect();
+        p.w[layer] = Vec::with_capacity(cout * kkc);
+        for (j, &s) in source.iter().enumerate() {
+            let start = p.w[layer].len();
+            p.w[layer].extend_from_slice(&w[s * kkc..(s + 1) * kkc]);
+            if j >= old && noise > 0.0 {
+                for v in &mut p.w[layer][start..] {
+                    *v += gauss.sample(&mut noise_rng) as f32;
+                }
+            }
+        }
         p.b[layer] = source.iter().map(|&s| self.b[layer][s]).collect();
         // The next layer reads the old channels as before and the new ones with weight 0:
         // [co][ky][kx][ci] with ci fastest.
@@ -390,16 +381,8 @@ impl Params {
     /// These parameters widened ([`Params::widened`]) to `cfg`'s widths, layer by layer (layer
     /// `l` from seed `seed + l`).
     pub fn widened_to(&self, cfg: &HeadPoseNetConfig, noise: f32, seed: u64) -> Result<Params> {
-        let widths = [
-            cfg.filters,
-            cfg.filters,
-            cfg.filters,
-            cfg.filters,
-            cfg.features,
-            cfg.hidden,
-        ];
         let mut p = self.clone();
-        for (l, &c) in widths.iter().enumerate() {
+        for (l, &c) in cfg.widths().iter().enumerate() {
             if c != p.shapes[l].cout {
                 p = p.widened(l, c, noise, seed.wrapping_add(l as u64))?;
             }

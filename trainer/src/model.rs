@@ -177,17 +177,25 @@ impl HeadPoseNetConfig {
         )
     }
 
-    /// `wider` is this network with some of its widths (filters, features, hidden units) larger
-    /// and none smaller: a run of it can start from this one's weights widened
-    /// ([`crate::infer::Params::widened_to`]).
+    /// Outputs of each hidden layer: conv1-conv4 (`filters`), conv5 (`features`), fc1
+    /// (`hidden`); the output layer has 3.
+    pub fn widths(&self) -> [usize; 6] {
+        let f = self.filters;
+        [f, f, f, f, self.features, self.hidden]
+    }
+
+    /// `wider` is this network ([`HeadPoseNetConfig::same_network`] but for its widths) with
+    /// some layers wider and none narrower: a run of it can start from this one's weights
+    /// widened ([`crate::infer::Params::widened_to`]).
     pub fn widens_to(&self, wider: &Self) -> bool {
-        let (a, b) = (
-            [self.filters, self.features, self.hidden],
-            [wider.filters, wider.features, wider.hidden],
-        );
-        (self.input_size, self.angle_scale_deg) == (wider.input_size, wider.angle_scale_deg)
-            && a.iter().zip(&b).all(|(x, y)| x <= y)
-            && a != b
+        let (a, b) = (self.widths(), wider.widths());
+        let narrowed = Self {
+            filters: self.filters,
+            features: self.features,
+            hidden: self.hidden,
+            ..wider.clone()
+        };
+        self.same_network(&narrowed) && a.iter().zip(&b).all(|(x, y)| x <= y) && a != b
     }
 
     /// Multiply-adds of one forward pass.
