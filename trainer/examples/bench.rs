@@ -31,7 +31,7 @@ use burn::optim::GradientsParams;
 use burn::tensor::{Device, Distribution, Tensor, TensorData};
 use headpose_core::{Dataset, DepthImage, FrameLabel};
 use headpose_train::data::label_spec;
-use headpose_train::fasttrain::{Example, Sgd, Tape, Trainee, Work};
+use headpose_train::fasttrain::{Example, Optim, OptimState, Tape, Trainee, Work};
 use headpose_train::infer::{FastNet, Params, Scratch, simd_name, time_ms};
 use headpose_train::preprocess::{INPUT_SIZE, network_input};
 use headpose_train::{BackendKind, HeadPoseNetConfig, TrainConfig};
@@ -300,8 +300,8 @@ fn main() -> Result<()> {
     let tc = TrainConfig::new();
     if backend == BackendKind::Flex && want("fast-train") {
         let mut t = Trainee::new(Params::from_burn(&net, &cfg)?)?;
-        let sgd = Sgd::from_config(&tc);
-        let mut velocity = None;
+        let optim = Optim::from_config(&tc);
+        let mut state = OptimState::default();
         let ex: Vec<Example<'_>> = inputs
             .x
             .chunks_exact(PIXELS)
@@ -337,7 +337,7 @@ fn main() -> Result<()> {
             let ms = time_ms(reps.max(3), || {
                 let (g, loss) = t.gradients(a, siamese.then_some(b), 1.0 / 64.0);
                 std::hint::black_box(loss);
-                t.step(&sgd, tc.lr_end as f32, g, &mut velocity);
+                t.step(&optim, tc.lr_end as f32, g, &mut state);
             });
             let s = ms / 1e3;
             if siamese {
@@ -357,7 +357,7 @@ fn main() -> Result<()> {
     // Training steps, as `train` takes them (its default optimiser settings).
     let ad = device.clone().autodiff();
     let mut net = cfg.init(&ad);
-    let mut optim = tc.burn_sgd().init();
+    let mut optim = tc.burn_optimizer();
     let (xa, xb) = (x4(0, 64, &ad), x4(64, 64, &ad));
     let (ta, tb) = (t2(0, 64, &ad), t2(64, 64, &ad));
     for siamese in [false, true] {

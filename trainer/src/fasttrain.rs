@@ -23,6 +23,7 @@ use pulp::Simd;
 use rayon::prelude::*;
 
 use crate::infer::{FastNet, L, Params, SimdLevel, layer};
+use crate::train::{ADAM_BETA_2, ADAM_EPSILON, Optimizer};
 
 /// What the forward pass of one sample keeps for its backward pass.
 #[derive(Debug, Clone, Default)]
@@ -318,8 +319,8 @@ impl Trainee {
     }
 
     /// Apply one optimiser step and rebuild the inference engine.
-    pub fn step(&mut self, sgd: &Sgd, lr: f32, grads: Params, velocity: &mut Option<Params>) {
-        sgd.step(lr, &mut self.params, grads, velocity);
+    pub fn step(&mut self, optim: &Optim, lr: f32, grads: Params, state: &mut OptimState) {
+        optim.step(lr, &mut self.params, grads, state);
         // Shapes are unchanged, so the engine always rebuilds.
         let level = self.net.simd;
         self.net = FastNet::from_params(&self.params)
@@ -333,21 +334,34 @@ impl Trainee {
 /// or 16), few enough that summing the chunks' gradients costs little.
 pub const CHUNKS: usize = 16;
 
-/// SGD with momentum, weight decay and per-tensor gradient-norm clipping, in burn's order
-/// (`burn::optim::Sgd` with `GradientClipping::Norm`): clip, add `weight_decay * param`, then
-/// `v = g` on the first step and `v = momentum * v + (1 - dampening) * g` after, `param -= lr v`.
+/// The optimiser step in burn's order (`burn::optim::Sgd` / `burn::optim::Adam` with
+/// `GradientClipping::Norm`): clip each tensor's gradient, add `weight_decay * param`, then
+/// SGD with momentum (`v = g` on the first step and `v = momentum * v + (1 - dampening) * g`
+/// after, `param -= lr v`) or Adam (burn's update with `beta_1 = momentum`,
+/// [`ADAM_BETA_2`], [`ADAM_EPSILON`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Sgd {
+pub struct Optim {
+    pub kind: Optimizer,
     pub momentum: f32,
     pub dampening: f32,
     pub weight_decay: f32,
     pub clip_norm: Option<f32>,
 }
 
-impl Sgd {
+/// The optimiser's running state: SGD's velocity or Adam's first moment, Adam's second moment,
+/// and the steps taken (Adam's bias correction).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct OptimState {
+    pub first: Option<Params>,
+    pub second: Option<Params>,
+    pub steps: u64,
+}
+
+impl Optim {
     /// `train`'s optimiser settings.
     pub fn from_config(c: &crate::TrainConfig) -> Self {
-        Sgd {
+        Optim {
+            kind: c.optimizer(),
             momentum: c.momentum as f32,
             dampening: c.dampening as f32,
             weight_decay: c.weight_decay as f32,
@@ -355,19 +369,24 @@ impl Sgd {
         }
     }
 
-    pub fn step(
-        &self,
-        lr: f32,
-        params: &mut Params,
-        mut grads: Params,
-        velocity: &mut Option<Params>,
-    ) {
-        let first = velocity.is_none();
-        let v = velocity.get_or_insert_with(|| params.zeros_like());
-        for ((p, g), v) in params
+    pub fn step(&self, lr: f32, params: &mut Params, mut grads: Params, state: &mut OptimState) {
+        let first_step = state.first.is_none();
+        state.steps += 1;
+        let m = state.first.get_or_insert_with(|| params.zeros_like());
+        // Adam's bias corrections, as burn folds them: `m * c2 / (1 - b1^t) / (sqrt(v) + eps c2)`
+        // with `c2 = sqrt(1 - b2^t)`.
+        let t = state.steps.min(i32::MAX as u64) as i32;
+        let c2 = (1.0 - ADAM_BETA_2.powi(t)).sqrt();
+        let factor = c2 / (1.0 - self.momentum.powi(t));
+        let mut second = match self.kind {
+            Optimizer::Adam => Some(state.second.get_or_insert_with(|| params.zeros_like())),
+            Optimizer::Sgd => None,
+        };
+        let mut seconds = second.as_mut().map(|v| v.tensors_mut());
+        for ((p, g), m) in params
             .tensors_mut()
             .zip(grads.tensors_mut())
-            .zip(v.tensors_mut())
+            .zip(m.tensors_mut())
         {
             if let Some(max) = self.clip_norm {
                 let norm = g.iter().map(|x| (x * x) as f64).sum::<f64>().sqrt() as f32;
@@ -376,14 +395,32 @@ impl Sgd {
                     g.iter_mut().for_each(|x| *x *= coef);
                 }
             }
-            for ((p, g), v) in p.iter_mut().zip(g.iter()).zip(v.iter_mut()) {
-                let g = g + self.weight_decay * *p;
-                *v = if first {
-                    g
-                } else {
-                    self.momentum * *v + (1.0 - self.dampening) * g
-                };
-                *p -= lr * *v;
+            match seconds.as_mut().and_then(|it| it.next()) {
+                None => {
+                    for ((p, g), v) in p.iter_mut().zip(g.iter()).zip(m.iter_mut()) {
+                        let g = g + self.weight_decay * *p;
+                        *v = if first_step {
+                            g
+                        } else {
+                            self.momentum * *v + (1.0 - self.dampening) * g
+                        };
+                        *p -= lr * *v;
+                    }
+                }
+                Some(v2) => {
+                    let (b1, b2) = (self.momentum, ADAM_BETA_2);
+                    for (((p, g), m), v) in p
+                        .iter_mut()
+                        .zip(g.iter())
+                        .zip(m.iter_mut())
+                        .zip(v2.iter_mut())
+                    {
+                        let g = g + self.weight_decay * *p;
+                        *m = b1 * *m + (1.0 - b1) * g;
+                        *v = b2 * *v + (1.0 - b2) * g * g;
+                        *p -= lr * *m * factor / (v.sqrt() + ADAM_EPSILON * c2);
+                    }
+                }
             }
         }
     }
@@ -1093,8 +1130,8 @@ mod tests {
         assert!((l2.total - want).abs() < 1e-4 * want, "{} {want}", l2.total);
     }
 
-    #[test]
-    fn sgd_step_matches_burn() {
+    /// Three steps of `tc`'s optimiser at rates `lrs` on both engines end at the same weights.
+    fn optimiser_step_matches_burn(tc: crate::TrainConfig, lrs: [f32; 3]) {
         let cfg = HeadPoseNetConfig::new();
         let ad = Device::flex().autodiff();
         ad.seed(3);
@@ -1102,19 +1139,15 @@ mod tests {
         let n = 4;
         let x = random_inputs(n, &ad);
         let y = targets(n);
-        // train's defaults (momentum 0.9 without dampening, weight decay 5e-4, clipping 1.0),
-        // through both engines' constructors.
-        let tc = crate::TrainConfig::new();
-        let sgd = Sgd::from_config(&tc);
-        let mut optim = tc.burn_sgd().init();
+        let fast = Optim::from_config(&tc);
+        let mut optim = tc.burn_optimizer();
         let start = Params::from_burn(&net, &cfg).unwrap();
         let mut t = Trainee::new(start.clone()).unwrap();
-        let mut velocity = None;
+        let mut state = OptimState::default();
         let ex: Vec<Example<'_>> = x.chunks(4096).zip(y.iter().copied()).collect();
-        // Large steps, so that clipping, decay and momentum all matter.
-        for lr in [0.1f32, 0.05, 0.02] {
+        for lr in lrs {
             let (g, _) = t.gradients(&ex, None, 1.0);
-            t.step(&sgd, lr, g, &mut velocity);
+            t.step(&fast, lr, g, &mut state);
             let xt = Tensor::<4>::from_data(TensorData::new(x.clone(), [n, 1, 64, 64]), &ad);
             let yt = Tensor::<2>::from_data(
                 TensorData::new(y.iter().flatten().copied().collect(), [n, 3]),
@@ -1125,6 +1158,7 @@ mod tests {
             let grads = GradientsParams::from_grads(loss.backward(), &net);
             net = optim.step(lr as f64, net, grads);
         }
+        assert_eq!(state.steps, 3);
         let want = Params::from_burn(&net.valid(), &cfg).unwrap();
         let mut worst = 0.0f32;
         for (a, b) in t.params.tensors().zip(want.tensors()) {
@@ -1138,6 +1172,61 @@ mod tests {
         );
         // And they moved.
         assert_ne!(start, t.params);
+    }
+
+    #[test]
+    fn sgd_step_matches_burn() {
+        // train's defaults (momentum 0.9 without dampening, weight decay 5e-4, clipping 1.0),
+        // with large steps, so that clipping, decay and momentum all matter.
+        optimiser_step_matches_burn(crate::TrainConfig::new(), [0.1, 0.05, 0.02]);
+    }
+
+    #[test]
+    fn adam_step_matches_burn() {
+        // Adam moves each weight by about lr a step whatever its gradient's size, so these
+        // rates are large for it; decay and clipping as train's defaults.
+        let tc = crate::TrainConfig::new().with_optimizer(Some(crate::train::Optimizer::Adam));
+        optimiser_step_matches_burn(tc, [0.01, 0.005, 0.002]);
+    }
+
+    #[test]
+    fn adam_first_step_moves_every_weight_by_lr() {
+        // With bias correction Adam's first step is lr * g / (|g| + eps): lr against the
+        // gradient's sign, for every weight with a gradient well above epsilon.
+        let optim = Optim {
+            kind: crate::train::Optimizer::Adam,
+            momentum: 0.9,
+            dampening: 0.0,
+            weight_decay: 0.0,
+            clip_norm: None,
+        };
+        let cfg = HeadPoseNetConfig::new();
+        let device = Device::flex();
+        device.seed(5);
+        let start = Params::from_burn(&cfg.init(&device), &cfg).unwrap();
+        let mut grads = start.zeros_like();
+        for (k, v) in grads.tensors_mut().enumerate() {
+            for (i, g) in v.iter_mut().enumerate() {
+                *g = if (i + k) % 2 == 0 { 1e-3 } else { -0.5 } * (1 + i % 7) as f32;
+            }
+        }
+        let (mut p, mut state) = (start.clone(), OptimState::default());
+        optim.step(0.01, &mut p, grads.clone(), &mut state);
+        for ((a, b), g) in p.tensors().zip(start.tensors()).zip(grads.tensors()) {
+            for ((a, b), g) in a.iter().zip(b).zip(g) {
+                let want = b - 0.01 * g.signum();
+                assert!((a - want).abs() < 1e-6, "{a} vs {want} (gradient {g})");
+            }
+        }
+        assert!(state.second.is_some());
+        // SGD keeps no second moment.
+        let sgd = Optim {
+            kind: crate::train::Optimizer::Sgd,
+            ..optim
+        };
+        let (mut p, mut s) = (start.clone(), OptimState::default());
+        sgd.step(0.01, &mut p, grads, &mut s);
+        assert!(s.second.is_none() && s.first.is_some());
     }
 
     #[test]

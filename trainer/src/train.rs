@@ -5,8 +5,9 @@
 //! - `train.json`: the [`TrainConfig`] (with the model config inside);
 //! - `model.json`: the [`HeadPoseNetConfig`], saved with the weights;
 //! - `best.bpk`: weights of the epoch with the lowest validation MAE (burnpack);
-//! - `last.bpk` and the optimiser state, `last-velocity.bpk` (the fast engine) or
-//!   `last-optim.bpk` (burn's): the latest epoch's weights and SGD state (resume);
+//! - `last.bpk` and the optimiser state, `last-velocity.bpk` (and Adam's
+//!   `last-second-moment.bpk`; the fast engine) or `last-optim.bpk` (burn's): the latest
+//!   epoch's weights and optimiser state (resume);
 //! - `log.json`: per-epoch loss, validation MAE, samples per second ([`TrainLog`]);
 //! - `run.json`: data folders, split, preprocessing ([`RunInfo`]);
 //! - `curves.png`: loss and validation MAE per epoch;
@@ -21,7 +22,7 @@ use burn::grad_clipping::GradientClippingConfig;
 use burn::module::Module;
 use burn::optim::decay::WeightDecayConfig;
 use burn::optim::momentum::MomentumConfig;
-use burn::optim::{GradientsParams, SgdConfig};
+use burn::optim::{AdamConfig, GradientsParams, SgdConfig};
 use burn::tensor::{Device, Tensor, TensorData};
 use indicatif::{ProgressBar, ProgressStyle};
 use rand::SeedableRng;
@@ -32,7 +33,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::backend::BackendKind;
 use crate::data::{self, AugmentConfig, CropStore, PairSampler, Source};
-use crate::fasttrain::{Example, Sgd, Trainee};
+use crate::fasttrain::{Example, Optim, OptimState, Trainee};
 use crate::infer::{Engine, Params};
 use crate::model::{HeadPoseNet, HeadPoseNetConfig, PoseTarget};
 use crate::plot::{Panel, Series, save_panels};
@@ -81,6 +82,25 @@ impl AngleWeights {
         [self.pitch, self.yaw, self.roll].map(|w| w.sqrt() as f32)
     }
 }
+
+/// What takes the steps (`train --optimizer`). Both add the same L2 weight decay to the
+/// gradient after the same per-tensor clipping.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Optimizer {
+    /// The paper's: SGD with momentum (`--momentum`).
+    #[default]
+    Sgd,
+    /// Adam with `beta_1` = `--momentum`, `beta_2` = [`ADAM_BETA_2`], epsilon
+    /// [`ADAM_EPSILON`]: a per-weight step size, for a network that SGD has stopped moving.
+    Adam,
+}
+
+/// Adam's second-moment decay (burn's and PyTorch's default).
+pub const ADAM_BETA_2: f32 = 0.999;
+/// Adam's epsilon: PyTorch's 1e-8 rather than burn's 1e-5, which is as large as the square
+/// root of this network's smaller second moments and would turn Adam into SGD there.
+pub const ADAM_EPSILON: f32 = 1e-8;
 
 /// Learning-rate schedule from `lr_start` to `lr_end` over all epochs, updated every step.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -145,6 +165,8 @@ pub struct TrainConfig {
     /// Per-angle loss weights ([`AngleWeights`]; fast CPU engine only); absent (every
     /// train.json written before it) is the paper's equal weighting.
     pub angle_weights: Option<AngleWeights>,
+    /// The optimiser; absent (every train.json written before it) is the paper's SGD.
+    pub optimizer: Option<Optimizer>,
 }
 
 impl TrainConfig {
@@ -206,6 +228,11 @@ impl TrainConfig {
         }
     }
 
+    /// The optimiser ([`TrainConfig::optimizer`], absent = SGD).
+    pub fn optimizer(&self) -> Optimizer {
+        self.optimizer.unwrap_or_default()
+    }
+
     /// Learning rate at training progress `t` in [0, 1].
     pub fn lr_at(&self, t: f64) -> f64 {
         let t = t.clamp(0.0, 1.0);
@@ -215,21 +242,32 @@ impl TrainConfig {
         }
     }
 
-    /// The optimiser as burn's SGD (`--engine burn`; [`crate::fasttrain::Sgd`] is the same
+    /// The optimiser as burn's (`--engine burn`; [`crate::fasttrain::Optim`] is the same
     /// step for the fast engine).
-    pub fn burn_sgd(&self) -> SgdConfig {
-        SgdConfig::new()
-            .with_momentum(Some(
-                MomentumConfig::new()
-                    .with_momentum(self.momentum)
-                    .with_dampening(self.dampening)
-                    .with_nesterov(false),
-            ))
-            .with_weight_decay(Some(WeightDecayConfig::new(self.weight_decay as f32)))
-            .with_gradient_clipping(
-                self.grad_clip_norm
-                    .map(|n| GradientClippingConfig::Norm(n as f32)),
-            )
+    pub fn burn_optimizer(&self) -> burn::optim::ModuleOptimizer {
+        let decay = Some(WeightDecayConfig::new(self.weight_decay as f32));
+        let clip = self
+            .grad_clip_norm
+            .map(|n| GradientClippingConfig::Norm(n as f32));
+        match self.optimizer() {
+            Optimizer::Sgd => SgdConfig::new()
+                .with_momentum(Some(
+                    MomentumConfig::new()
+                        .with_momentum(self.momentum)
+                        .with_dampening(self.dampening)
+                        .with_nesterov(false),
+                ))
+                .with_weight_decay(decay)
+                .with_gradient_clipping(clip)
+                .init(),
+            Optimizer::Adam => AdamConfig::new()
+                .with_beta_1(self.momentum as f32)
+                .with_beta_2(ADAM_BETA_2)
+                .with_epsilon(ADAM_EPSILON)
+                .with_weight_decay(decay)
+                .with_grad_clipping(clip)
+                .init(),
+        }
     }
 
     pub fn validate(&self) -> Result<()> {
@@ -249,6 +287,12 @@ impl TrainConfig {
             bail!(
                 "--weight-decay must be a finite number >= 0 (got {})",
                 self.weight_decay
+            );
+        }
+        if !(0.0..1.0).contains(&self.momentum) {
+            bail!(
+                "--momentum must be in [0, 1) (got {}; it is also Adam's beta_1)",
+                self.momentum
             );
         }
         if !(0.0..=180.0).contains(&self.min_pair_diff_deg) {
@@ -369,8 +413,11 @@ pub const MODEL_CONFIG: &str = "model.json";
 pub const BEST: &str = "best.bpk";
 pub const LAST: &str = "last.bpk";
 pub const LAST_OPTIM: &str = "last-optim.bpk";
-/// The fast engine's optimiser state: SGD's velocity, stored as a network record.
+/// The fast engine's optimiser state: SGD's velocity or Adam's first moment, stored as a
+/// network record.
 pub const LAST_VELOCITY: &str = "last-velocity.bpk";
+/// Adam's second moment on the fast engine, beside [`LAST_VELOCITY`].
+pub const LAST_SECOND_MOMENT: &str = "last-second-moment.bpk";
 pub const LOG: &str = "log.json";
 pub const RUN_INFO: &str = "run.json";
 pub const CURVES: &str = "curves.png";
@@ -429,8 +476,8 @@ enum Learner {
     },
     Fast {
         t: Trainee,
-        sgd: Sgd,
-        velocity: Option<Params>,
+        optim: Optim,
+        state: OptimState,
         /// A network of the run's architecture to write the parameters into for saving.
         template: HeadPoseNet,
     },
@@ -461,7 +508,7 @@ impl Learner {
         };
         match self {
             Learner::Fast {
-                t, sgd, velocity, ..
+                t, optim, state, ..
             } => {
                 let px = INPUT_SIZE * INPUT_SIZE;
                 let e1: Vec<Example<'_>> = x1.chunks_exact(px).zip(t1.iter().copied()).collect();
@@ -475,7 +522,7 @@ impl Learner {
                 let (g, loss) =
                     t.gradients_through(&e1, e2.as_deref(), loss_scale, head, cfg.penalty());
                 check(loss.total)?;
-                t.step(sgd, lr as f32, g, velocity);
+                t.step(optim, lr as f32, g, state);
                 Ok(())
             }
             Learner::Burn { net, optim, ad, .. } => {
@@ -537,11 +584,19 @@ impl Learner {
     fn save_state(&self, out: &Path) -> Result<()> {
         match self {
             Learner::Fast {
-                velocity, template, ..
-            } => match velocity {
-                Some(v) => save_module(v.to_burn(template.clone()), &out.join(LAST_VELOCITY)),
-                None => Ok(()),
-            },
+                state, template, ..
+            } => {
+                let moments = [
+                    (&state.first, LAST_VELOCITY),
+                    (&state.second, LAST_SECOND_MOMENT),
+                ];
+                for (m, file) in moments {
+                    if let Some(m) = m {
+                        save_module(m.to_burn(template.clone()), &out.join(file))?;
+                    }
+                }
+                Ok(())
+            }
             Learner::Burn { optim, .. } => {
                 let tmp = out.join("last-optim.bpk.tmp");
                 optim
@@ -554,8 +609,8 @@ impl Learner {
         }
     }
 
-    /// Resume: the last epoch's weights and optimiser state.
-    fn load_last(self, out: &Path, model: &HeadPoseNetConfig) -> Result<Self> {
+    /// Resume: the last epoch's weights and optimiser state, after `steps` steps.
+    fn load_last(self, out: &Path, model: &HeadPoseNetConfig, steps: u64) -> Result<Self> {
         let load = |net: HeadPoseNet, f: &str| -> Result<HeadPoseNet> {
             net.try_load_file(out.join(f))
                 .map_err(|e| anyhow::anyhow!("{e}"))
@@ -576,18 +631,27 @@ impl Learner {
                 ad,
                 device,
             },
-            Learner::Fast { sgd, template, .. } => {
+            Learner::Fast {
+                optim, template, ..
+            } => {
                 let params = Params::from_burn(&load(template.clone(), LAST)?, model)?;
-                // At least one step was taken, so the velocity must be there: starting it
+                // At least one step was taken, so the moments must be there: starting them
                 // again from zero would silently change the run.
-                let velocity = Some(Params::from_burn(
-                    &load(template.clone(), LAST_VELOCITY)?,
-                    model,
-                )?);
+                let moment = |f: &str| -> Result<Option<Params>> {
+                    Ok(Some(Params::from_burn(&load(template.clone(), f)?, model)?))
+                };
+                let state = OptimState {
+                    first: moment(LAST_VELOCITY)?,
+                    second: match optim.kind {
+                        Optimizer::Adam => moment(LAST_SECOND_MOMENT)?,
+                        Optimizer::Sgd => None,
+                    },
+                    steps,
+                };
                 Learner::Fast {
                     t: Trainee::new(params)?,
-                    sgd,
-                    velocity,
+                    optim,
+                    state,
                     template,
                 }
             }
@@ -836,13 +900,13 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
     let mut learner = match engine {
         Engine::Fast => Learner::Fast {
             t: Trainee::new(Params::from_burn(&net, &cfg.model)?)?,
-            sgd: Sgd::from_config(cfg),
-            velocity: None,
+            optim: Optim::from_config(cfg),
+            state: OptimState::default(),
             template: cfg.model.init(&device),
         },
         Engine::Burn => Learner::Burn {
             net,
-            optim: cfg.burn_sgd().init(),
+            optim: cfg.burn_optimizer(),
             ad: ad.clone(),
             device: device.clone(),
         },
@@ -860,7 +924,8 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
             }
             return Ok(TrainOutcome { log, info });
         }
-        learner = learner.load_last(out, &cfg.model)?;
+        let steps = log.epochs.iter().map(|e| e.steps as u64).sum();
+        learner = learner.load_last(out, &cfg.model, steps)?;
         if opts.progress {
             eprintln!("resuming {} after epoch {start_epoch}", out.display());
         }

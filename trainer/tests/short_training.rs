@@ -189,3 +189,67 @@ fn fast_and_burn_engines_train_alike() {
     };
     assert_eq!(train(&cfg, &burn_opts).unwrap().info.engine, "burn");
 }
+
+/// Adam's state is both moments and the step count (its bias correction): a run stopped after
+/// 2 of 4 epochs and resumed takes the same steps as one that ran through, and SGD's resume
+/// (no second moment) is not taken for it.
+#[test]
+fn adam_resumes_exactly() {
+    use headpose_train::train::Optimizer;
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tiny_dataset(tmp.path(), 96, 4).unwrap();
+    let cfg = TrainConfig::new()
+        .with_epochs(4)
+        .with_batch_size(16)
+        .with_lr_start(0.003)
+        .with_lr_end(0.001)
+        .with_augment(AugmentConfig::none())
+        .with_val_fraction(0.25)
+        .with_optimizer(Some(Optimizer::Adam));
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let run = |name: &str, stop_after: Option<usize>| {
+        let opts = TrainOptions {
+            data: vec![data.clone().into()],
+            out: tmp.path().join(name),
+            backend: BackendKind::Flex,
+            engine: Some(Engine::Fast),
+            progress: false,
+            stop_after,
+            ..TrainOptions::default()
+        };
+        pool.install(|| train(&cfg, &opts)).unwrap().log
+    };
+    let whole = run("whole", None);
+    assert_eq!(run("split", Some(2)).epochs.len(), 2);
+    let split_dir = tmp.path().join("split");
+    assert!(split_dir.join("last-second-moment.bpk").is_file());
+    let split = run("split", None);
+    assert_eq!(split.epochs.len(), 4);
+    // The training losses and weights repeat to the bit; validation's parallel sums only to
+    // their last digits.
+    for (a, b) in whole.epochs.iter().zip(&split.epochs) {
+        assert_eq!(a.train_loss, b.train_loss, "epoch {}", a.epoch);
+        for k in 0..3 {
+            let d = (a.val_mae_deg[k] - b.val_mae_deg[k]).abs();
+            assert!(
+                d < 1e-9,
+                "epoch {}: {:?} {:?}",
+                a.epoch,
+                a.val_mae_deg,
+                b.val_mae_deg
+            );
+        }
+    }
+    // (The files themselves differ: burnpack records random parameter ids.)
+    let weights = |d: &str| {
+        let last = tmp.path().join(d).join("last.bpk");
+        let t = load_trained(&last, BackendKind::Flex).unwrap();
+        headpose_train::infer::Params::from_burn(&t.net, &t.config).unwrap()
+    };
+    assert!(weights("whole") == weights("split"), "weights differ");
+    // And it learned something: Adam's steps are taken, not skipped.
+    assert!(whole.epochs[3].train_loss < whole.epochs[0].train_loss);
+}

@@ -11,8 +11,8 @@ use headpose_train::infer::Engine;
 use headpose_train::model::PoseTarget;
 use headpose_train::preprocess::CropGeometry;
 use headpose_train::train::{
-    AngleWeights, LossOn, LossReduction, LrSchedule, TrainOptions, TrainOutcome, init_model_config,
-    train,
+    AngleWeights, LossOn, LossReduction, LrSchedule, Optimizer, TrainOptions, TrainOutcome,
+    init_model_config, train,
 };
 use headpose_train::{BackendKind, HeadPoseNetConfig, TrainConfig};
 
@@ -124,6 +124,14 @@ struct Args {
     /// `sum` is the paper's loss; `mean` divides by the batch size (the sum diverges at lr 0.1).
     #[arg(long, value_enum, default_value_t = LossReduction::Mean)]
     loss_reduction: LossReduction,
+    /// The optimiser: `sgd` (the paper's, with --momentum) or `adam` (beta_1 = --momentum,
+    /// beta_2 0.999, epsilon 1e-8; its rates are per-weight steps, so they are far smaller
+    /// than SGD's: e.g. 1e-4 to fine-tune). Both take --weight-decay and --grad-clip alike.
+    #[arg(long, value_enum, default_value_t = Optimizer::Sgd)]
+    optimizer: Optimizer,
+    /// SGD's momentum, Adam's beta_1.
+    #[arg(long, default_value_t = 0.9)]
+    momentum: f64,
     /// SGD's L2 weight decay (the paper's 5e-4). On the paper's small network its penalty
     /// ends as large as the loss itself (SZ2: 5e-4 / 2 * |w|^2 = 0.0103 against a training
     /// loss of 0.0108), so it holds the fit back; see the trainer README, session 25.
@@ -265,7 +273,10 @@ fn run(a: Args) -> Result<()> {
         // The default stays absent in train.json, so runs written before the flag still resume.
         .with_loss_on((a.loss_on != LossOn::Outputs).then_some(a.loss_on))
         .with_huber_deg(a.huber)
-        .with_angle_weights(angle_weights);
+        .with_angle_weights(angle_weights)
+        .with_momentum(a.momentum)
+        // The default stays absent in train.json, as --loss-on's.
+        .with_optimizer((a.optimizer != Optimizer::Sgd).then_some(a.optimizer));
     let base = TrainOptions {
         out: a.out.clone(),
         backend: a.backend,
