@@ -12,6 +12,8 @@
 //!   `n`, then `n x 64 x 64` f32 LE inputs, then `n x 3` f32 LE targets), the reference's input;
 //! - `BENCH_NATIVE_TANH=1`: burn's tanh instead of `1 - 2 / (exp(2x) + 1)`;
 //! - `BENCH_ACT=1`: also time the activation candidates on 1.73 M elements;
+//! - `BENCH_WIDTHS=F,FEATURES,HIDDEN`: time a network of other widths than the paper's 30,120,84
+//!   (the widened runs of the trainer README, e.g. 40,160,112);
 //! - `BENCH_ONLY=a,b`: only these figures, of `infer1`, `infer64`, `e2e`, `train-single`,
 //!   `train-siamese`, `fast` (the fast CPU engine's batch 1, batch 64 and end to end; flex only),
 //!   `fast-train` (the CPU training engine's single and Siamese steps; flex only)
@@ -80,13 +82,25 @@ fn main() -> Result<()> {
         .unwrap_or(20);
     let device = backend.device()?;
     // BENCH_NATIVE_TANH=1: burn's tanh instead of 1 - 2 / (exp(2x) + 1).
-    let cfg = HeadPoseNetConfig::new().with_exp_tanh(std::env::var("BENCH_NATIVE_TANH").is_err());
+    let mut cfg =
+        HeadPoseNetConfig::new().with_exp_tanh(std::env::var("BENCH_NATIVE_TANH").is_err());
+    // BENCH_WIDTHS=F,FEATURES,HIDDEN: a wider (or narrower) network than the paper's 30,120,84.
+    if let Ok(w) = std::env::var("BENCH_WIDTHS") {
+        let [f, features, hidden] = headpose_train::args::numbers::<3>(&w, "BENCH_WIDTHS")?;
+        cfg = cfg
+            .with_filters(f as usize)
+            .with_features(features as usize)
+            .with_hidden(hidden as usize);
+    }
     let net = cfg.init(&device);
     println!(
-        "backend {}, threads {}, exp_tanh {}, {} multiply-adds a frame",
+        "backend {}, threads {}, exp_tanh {}, widths {} / {} / {}, {} multiply-adds a frame",
         backend.name(),
         rayon::current_num_threads(),
         cfg.exp_tanh,
+        cfg.filters,
+        cfg.features,
+        cfg.hidden,
         cfg.multiply_adds()
     );
     let sync = |t: Tensor<2>| t.into_data();
