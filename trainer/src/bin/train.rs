@@ -125,8 +125,9 @@ struct Args {
     #[arg(long, value_enum, default_value_t = LossReduction::Mean)]
     loss_reduction: LossReduction,
     /// The optimiser: `sgd` (the paper's, with --momentum) or `adam` (beta_1 = --momentum,
-    /// beta_2 0.999, epsilon 1e-8; its rates are per-weight steps, so they are far smaller
-    /// than SGD's: e.g. 1e-4 to fine-tune). Both take --weight-decay and --grad-clip alike.
+    /// beta_2 0.999, epsilon 1e-8; its rates are per-weight steps, far smaller than SGD's: a
+    /// trained run fine-tunes at 1e-5 to 3e-5 as SGD does at 3e-4 to 2e-3, see the trainer
+    /// README, session 31). Both take --weight-decay and --grad-clip alike.
     #[arg(long, value_enum, default_value_t = Optimizer::Sgd)]
     optimizer: Optimizer,
     /// SGD's momentum, Adam's beta_1.
