@@ -98,8 +98,9 @@ pub enum Optimizer {
 
 /// Adam's second-moment decay (burn's and PyTorch's default).
 pub const ADAM_BETA_2: f32 = 0.999;
-/// Adam's epsilon: PyTorch's 1e-8 rather than burn's 1e-5, which is as large as the square
-/// root of this network's smaller second moments and would turn Adam into SGD there.
+/// Adam's epsilon: PyTorch's 1e-8 rather than burn's 1e-5. Where epsilon approaches the root of
+/// a weight's second moment Adam's step turns into an SGD step, and this network's gradients are
+/// small (a mean loss near 0.01 in outputs scaled to [-1, 1]); chosen, not tuned.
 pub const ADAM_EPSILON: f32 = 1e-8;
 
 /// Learning-rate schedule from `lr_start` to `lr_end` over all epochs, updated every step.
