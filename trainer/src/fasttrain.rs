@@ -1,7 +1,7 @@
 //! The CPU training engine: forward and backward passes of [`crate::model::HeadPoseNet`]
 //! written out by hand on the fast inference engine's layout ([`crate::infer`]), and the same
-//! SGD step as `train`'s burn optimiser (per-tensor gradient-norm clipping, then weight decay,
-//! then momentum without dampening).
+//! optimiser step as `train`'s burn optimiser (per-tensor gradient-norm clipping, then weight
+//! decay, then SGD's momentum without dampening or Adam's update: [`Optim`]).
 //!
 //! Why: burn's flex autodiff trains this small network at 0.36-0.41x PyTorch's CPU speed
 //! (BENCHMARKS.md), most of it spent outside the arithmetic. Here one sample (or one Siamese
@@ -400,8 +400,8 @@ impl Optim {
                     g.iter_mut().for_each(|x| *x *= coef);
                 }
             }
-            match seconds.as_mut().and_then(|it| it.next()) {
-                None => {
+            match self.kind {
+                Optimizer::Sgd => {
                     for ((p, g), v) in p.iter_mut().zip(g.iter()).zip(m.iter_mut()) {
                         let g = g + self.weight_decay * *p;
                         *v = if first_step {
@@ -412,7 +412,11 @@ impl Optim {
                         *p -= lr * *v;
                     }
                 }
-                Some(v2) => {
+                Optimizer::Adam => {
+                    let v2 = seconds
+                        .as_mut()
+                        .and_then(|it| it.next())
+                        .expect("Adam's second moment has the parameters' shapes");
                     let (b1, b2) = (self.momentum, ADAM_BETA_2);
                     for (((p, g), m), v) in p
                         .iter_mut()

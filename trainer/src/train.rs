@@ -290,6 +290,14 @@ impl TrainConfig {
                 self.weight_decay
             );
         }
+        if self.optimizer() == Optimizer::Adam && self.lr_start.max(self.lr_end) > 1e-3 {
+            bail!(
+                "--optimizer adam takes per-weight steps of about the learning rate, so --lr-start \
+                 {} would move every weight that far each step: give Adam's rates explicitly, \
+                 at most 0.001 (1e-5 to 3e-5 fine-tune a trained run; trainer README, session 31)",
+                self.lr_start.max(self.lr_end)
+            );
+        }
         if !(0.0..1.0).contains(&self.momentum) {
             bail!(
                 "--momentum must be in [0, 1) (got {}; it is also Adam's beta_1)",
@@ -925,6 +933,11 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
             }
             return Ok(TrainOutcome { log, info });
         }
+        // One optimiser step a batch, and an epoch is logged only once all of its steps are
+        // taken, so the log's steps are the optimiser's (Adam's bias correction needs them).
+        // The state files are written one after another before log.json, so an interruption
+        // between them can leave them an epoch apart (as SGD's velocity and last.bpk always
+        // could): a known limitation.
         let steps = log.epochs.iter().map(|e| e.steps as u64).sum();
         learner = learner.load_last(out, &cfg.model, steps)?;
         if opts.progress {

@@ -201,8 +201,8 @@ fn fast_and_burn_engines_train_alike() {
 }
 
 /// Adam's state is both moments and the step count (its bias correction): a run stopped after
-/// 2 of 4 epochs and resumed takes the same steps as one that ran through, and SGD's resume
-/// (no second moment) is not taken for it.
+/// 2 of 4 epochs and resumed takes the same steps as one that ran through, and one whose
+/// second moment is missing refuses to resume.
 #[test]
 fn adam_resumes_exactly() {
     let _serial = one_at_a_time();
@@ -212,8 +212,8 @@ fn adam_resumes_exactly() {
     let cfg = TrainConfig::new()
         .with_epochs(4)
         .with_batch_size(16)
-        .with_lr_start(0.003)
-        .with_lr_end(0.001)
+        .with_lr_start(0.001)
+        .with_lr_end(0.0003)
         .with_augment(AugmentConfig::none())
         .with_val_fraction(0.25)
         .with_optimizer(Some(Optimizer::Adam));
@@ -221,22 +221,38 @@ fn adam_resumes_exactly() {
         .num_threads(1)
         .build()
         .unwrap();
+    let opts = |name: &str, stop_after: Option<usize>| TrainOptions {
+        data: vec![data.clone().into()],
+        out: tmp.path().join(name),
+        backend: BackendKind::Flex,
+        engine: Some(Engine::Fast),
+        progress: false,
+        stop_after,
+        ..TrainOptions::default()
+    };
     let run = |name: &str, stop_after: Option<usize>| {
-        let opts = TrainOptions {
-            data: vec![data.clone().into()],
-            out: tmp.path().join(name),
-            backend: BackendKind::Flex,
-            engine: Some(Engine::Fast),
-            progress: false,
-            stop_after,
-            ..TrainOptions::default()
-        };
+        let opts = opts(name, stop_after);
         pool.install(|| train(&cfg, &opts)).unwrap().log
     };
     let whole = run("whole", None);
     assert_eq!(run("split", Some(2)).epochs.len(), 2);
     let split_dir = tmp.path().join("split");
     assert!(split_dir.join("last-second-moment.bpk").is_file());
+    // SGD's default rate (0.1) with Adam is refused before anything is written.
+    let too_fast = cfg.clone().with_lr_start(0.1);
+    let opts_fast = opts("too-fast", None);
+    let err = train(&too_fast, &opts_fast).err().expect("must refuse");
+    assert!(err.to_string().contains("--optimizer adam"), "{err}");
+    assert!(!tmp.path().join("too-fast").exists());
+    // Without its second moment an Adam run refuses to resume (rather than restart it at zero).
+    run("broken", Some(2));
+    std::fs::remove_file(tmp.path().join("broken").join("last-second-moment.bpk")).unwrap();
+    let opts_broken = opts("broken", None);
+    let err = pool
+        .install(|| train(&cfg, &opts_broken))
+        .err()
+        .expect("must refuse");
+    assert!(format!("{err:#}").contains("last-second-moment"), "{err:#}");
     let split = run("split", None);
     assert_eq!(split.epochs.len(), 4);
     // The training losses and weights repeat to the bit; validation's parallel sums only to
