@@ -56,7 +56,8 @@
 #   (Not stages: X7 widened, `train ... --init X7 --filters 40 --features 160 --hidden 112`
 #   with X8's flags, W8 in trainer/README.md's session 30, 27 crops 1.86 / 2.04 / 1.39; W9 and
 #   W10, 4 and 5 more epochs of the same command, 27 crops 1.85 / 2.04 / 1.38 and 1.84 / 2.01 /
-#   1.37 (session 31); W11, W10 widened to 48 / 192 / 128 and 4 epochs, 1.82 / 2.01 / 1.37.)
+#   1.37 (session 31); W11, W10 widened to 48 / 192 / 128 and 4 epochs, 1.82 / 2.01 / 1.37;
+#   W12, 2 more at lr 0.001 -> 0.00003, 1.82 / 2.00 / 1.37.)
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
