@@ -16,6 +16,24 @@ fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
     TRAINING.lock().unwrap_or_else(|e| e.into_inner())
 }
 
+/// A quiet flex run of `engine` on `data` into `out`.
+fn flex_run(
+    data: &std::path::Path,
+    out: std::path::PathBuf,
+    engine: Engine,
+    stop_after: Option<usize>,
+) -> TrainOptions {
+    TrainOptions {
+        data: vec![data.to_path_buf().into()],
+        out,
+        backend: BackendKind::Flex,
+        engine: Some(engine),
+        progress: false,
+        stop_after,
+        ..TrainOptions::default()
+    }
+}
+
 #[test]
 fn short_training_learns_and_resumes() {
     let _serial = one_at_a_time();
@@ -141,14 +159,7 @@ fn fast_and_burn_engines_train_alike() {
         .with_lr_end(0.005)
         .with_val_fraction(0.25);
     let run = |engine: Engine, name: &str| {
-        let opts = TrainOptions {
-            data: vec![data.clone().into()],
-            out: tmp.path().join(name),
-            backend: BackendKind::Flex,
-            engine: Some(engine),
-            progress: false,
-            ..TrainOptions::default()
-        };
+        let opts = flex_run(&data, tmp.path().join(name), engine, None);
         // One thread: burn flex's parallel sums change order with the thread schedule, and at
         // two threads under load its epoch loss moved by up to 2 % from run to run (the fast
         // engine's chunking does not depend on threads); on one thread both repeat exactly.
@@ -221,14 +232,8 @@ fn adam_resumes_exactly() {
         .num_threads(1)
         .build()
         .unwrap();
-    let opts = |name: &str, stop_after: Option<usize>| TrainOptions {
-        data: vec![data.clone().into()],
-        out: tmp.path().join(name),
-        backend: BackendKind::Flex,
-        engine: Some(Engine::Fast),
-        progress: false,
-        stop_after,
-        ..TrainOptions::default()
+    let opts = |name: &str, stop_after: Option<usize>| {
+        flex_run(&data, tmp.path().join(name), Engine::Fast, stop_after)
     };
     let run = |name: &str, stop_after: Option<usize>| {
         let opts = opts(name, stop_after);
