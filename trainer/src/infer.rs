@@ -1014,9 +1014,8 @@ mod tests {
     #[test]
     fn widening_keeps_the_function_with_new_units_that_differ() {
         let device = Device::flex();
-        device.seed(7);
         let cfg = HeadPoseNetConfig::new();
-        let narrow = Params::from_burn(&cfg.init(&device), &cfg).unwrap();
+        let narrow = Params::from_burn(&cfg.init_seeded(&device, 7), &cfg).unwrap();
         let wide_cfg = HeadPoseNetConfig::new()
             .with_filters(37)
             .with_features(240)
@@ -1061,9 +1060,8 @@ mod tests {
 
     fn check(exp_tanh: bool, seed: u64) {
         let device = Device::flex();
-        device.seed(seed);
         let cfg = HeadPoseNetConfig::new().with_exp_tanh(exp_tanh);
-        let net = cfg.init(&device);
+        let net = cfg.init_seeded(&device, seed);
         let fast = FastNet::from_burn(&net, &cfg).unwrap();
         let n = 5;
         let x = Tensor::<4>::random([n, 1, 64, 64], Distribution::Normal(0.0, 1.0), &device)
@@ -1108,9 +1106,8 @@ mod tests {
         // Scale every parameter up so that the tanh layers saturate and pre-activations are
         // large: the harder case for the tanh approximation and accumulation order.
         let device = Device::flex();
-        device.seed(7);
         let cfg = HeadPoseNetConfig::new();
-        let net = cfg.init(&device);
+        let net = cfg.init_seeded(&device, 7);
         let net = burn::module::Module::map(net, &mut Scale(3.0));
         let fast = FastNet::from_burn(&net, &cfg).unwrap();
         let x = Tensor::<4>::random([3, 1, 64, 64], Distribution::Normal(0.0, 2.0), &device)

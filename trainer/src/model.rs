@@ -211,7 +211,31 @@ impl HeadPoseNetConfig {
             + self.hidden as u64 * 3
     }
 
+    /// A network of this architecture with burn's default initialisation, drawn from burn's
+    /// generator as it stands (templates to load weights into; [`Self::init_seeded`] for a
+    /// reproducible start).
     pub fn init(&self, device: &Device) -> HeadPoseNet {
+        let _draw = draw_lock();
+        self.build(device).drawn()
+    }
+
+    /// The network `seed` draws, whatever other threads of the process draw meanwhile: the
+    /// start of every `train` run. burn keeps one random generator per process (flex: a global
+    /// behind a mutex), `seed` only resets it, and a module's parameters are drawn lazily, at
+    /// their first read; so a seed gave that seed's weights only if no other thread drew
+    /// before the network was first read. Every network this crate makes is drawn in full
+    /// under one lock, in the order the training engines first read it (each layer's weight,
+    /// then its bias, input to output), so two trainings in one process (the tests) no longer
+    /// land draws in each other's networks, and runs started before this existed start from
+    /// the same weights. Seeding the autodiff device or the plain one resets the same
+    /// generator.
+    pub fn init_seeded(&self, device: &Device, seed: u64) -> HeadPoseNet {
+        let _draw = draw_lock();
+        device.seed(seed);
+        self.build(device).drawn()
+    }
+
+    fn build(&self, device: &Device) -> HeadPoseNet {
         assert_eq!(
             self.sizes()[7],
             1,
@@ -233,6 +257,13 @@ impl HeadPoseNetConfig {
             exp_tanh: self.exp_tanh,
         }
     }
+}
+
+/// Held while a network is drawn (see [`HeadPoseNetConfig::init_seeded`]); a panic in another
+/// draw leaves nothing half-done that matters here, so a poisoned lock is taken over.
+fn draw_lock() -> std::sync::MutexGuard<'static, ()> {
+    static DRAW: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    DRAW.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 /// One branch of the Siamese network (the two branches share these weights).
@@ -269,6 +300,30 @@ fn act<const D: usize>(x: Tensor<D>, exp_tanh: bool) -> Tensor<D> {
 }
 
 impl HeadPoseNet {
+    /// Every parameter drawn now (burn draws them at their first read), in the order the
+    /// training engines read them first: `Params::from_burn` and the forward pass.
+    fn drawn(self) -> Self {
+        for c in [
+            &self.conv1,
+            &self.conv2,
+            &self.conv3,
+            &self.conv4,
+            &self.conv5,
+        ] {
+            let _ = c.weight.val();
+            if let Some(b) = &c.bias {
+                let _ = b.val();
+            }
+        }
+        for f in [&self.fc1, &self.fc2] {
+            let _ = f.weight.val();
+            if let Some(b) = &f.bias {
+                let _ = b.val();
+            }
+        }
+        self
+    }
+
     /// `[batch, 1, 64, 64]` -> `[batch, 3]` (pitch, yaw, roll, scaled).
     pub fn forward(&self, x: Tensor<4>) -> Tensor<2> {
         self.forward_traced(x, &mut |_, _| {})
@@ -333,6 +388,59 @@ mod tests {
             let want = 1.0 - x.tanh() * x.tanh();
             assert!((g - want).abs() < 1e-5, "d tanh / dx at {x}: {g} vs {want}");
         }
+    }
+
+    /// The weights of `net`, flattened in module order.
+    fn weights(net: &HeadPoseNet) -> Vec<f32> {
+        let mut all = Vec::new();
+        for c in [&net.conv1, &net.conv2, &net.conv3, &net.conv4, &net.conv5] {
+            all.extend(c.weight.val().into_data().try_to_vec::<f32>().unwrap());
+        }
+        for f in [&net.fc1, &net.fc2] {
+            all.extend(f.weight.val().into_data().try_to_vec::<f32>().unwrap());
+        }
+        all
+    }
+
+    #[test]
+    fn a_seeded_network_is_the_same_whatever_other_threads_draw() {
+        let cfg = HeadPoseNetConfig::new();
+        let device = Device::flex();
+        let ad = device.clone().autodiff();
+        let want = weights(&cfg.init_seeded(&ad, 11));
+        // What `train` drew before: seed the plain device, read the lazy network in the
+        // engine's order.
+        let before = {
+            let _draw = draw_lock();
+            device.seed(11);
+            crate::infer::Params::from_burn(&cfg.build(&ad), &cfg).unwrap()
+        };
+        let now = crate::infer::Params::from_burn(&cfg.init_seeded(&ad, 11), &cfg).unwrap();
+        assert_eq!(now, before);
+        assert_eq!(weights(&cfg.init_seeded(&device, 11)), want);
+        assert_ne!(weights(&cfg.init_seeded(&device, 12)), want);
+        use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+        let (stop, drawn) = (AtomicBool::new(false), AtomicUsize::new(0));
+        std::thread::scope(|s| {
+            for _ in 0..2 {
+                s.spawn(|| {
+                    while !stop.load(Ordering::Relaxed) {
+                        drop(cfg.init(&device));
+                        drawn.fetch_add(1, Ordering::Relaxed);
+                    }
+                });
+            }
+            let mut seeded = 0;
+            // Until the other threads have drawn many times meanwhile (without the lock the
+            // first few seeded draws differ, measured).
+            while seeded < 5 || drawn.load(Ordering::Relaxed) < 40 {
+                let got = weights(&cfg.init_seeded(&ad, 11));
+                stop.store(got != want, Ordering::Relaxed);
+                assert_eq!(got, want, "seeded draw {seeded} differs");
+                seeded += 1;
+            }
+            stop.store(true, Ordering::Relaxed);
+        });
     }
 
     #[test]

@@ -901,8 +901,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
     write_json(&out.join(RUN_INFO), &info)?;
 
     let ad = device.clone().autodiff();
-    device.seed(cfg.seed);
-    let mut net = cfg.model.init(&ad);
+    let mut net = cfg.model.init_seeded(&ad, cfg.seed);
     if let Some(init) = &opts.init {
         net = load_init(net, &cfg.model, init, cfg.seed)?;
     }

@@ -8,14 +8,6 @@ use headpose_train::synth::tiny_dataset;
 use headpose_train::train::{TrainOptions, train};
 use headpose_train::{BackendKind, TrainConfig};
 
-/// `train` seeds burn's device RNG, which is global to the process, before it initialises the
-/// network: tests that train must not run at once, or one's draws land in the other's network.
-static TRAINING: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
-fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
-    TRAINING.lock().unwrap_or_else(|e| e.into_inner())
-}
-
 /// A quiet flex run of `engine` on `data` into `out`.
 fn flex_run(
     data: &std::path::Path,
@@ -36,7 +28,6 @@ fn flex_run(
 
 #[test]
 fn short_training_learns_and_resumes() {
-    let _serial = one_at_a_time();
     let tmp = tempfile::tempdir().unwrap();
     let data = tiny_dataset(tmp.path(), 192, 4).unwrap();
     let run = tmp.path().join("run");
@@ -146,7 +137,6 @@ fn short_training_learns_and_resumes() {
 /// engine.
 #[test]
 fn fast_and_burn_engines_train_alike() {
-    let _serial = one_at_a_time();
     let tmp = tempfile::tempdir().unwrap();
     let data = tiny_dataset(tmp.path(), 96, 4).unwrap();
     // A small learning rate: the engines round differently (their sums run in other orders),
@@ -216,7 +206,6 @@ fn fast_and_burn_engines_train_alike() {
 /// second moment is missing refuses to resume.
 #[test]
 fn adam_resumes_exactly() {
-    let _serial = one_at_a_time();
     use headpose_train::train::Optimizer;
     let tmp = tempfile::tempdir().unwrap();
     let data = tiny_dataset(tmp.path(), 96, 4).unwrap();

@@ -83,8 +83,7 @@ fn wgpu_forward_matches_flex() {
     // The exp-based tanh (the default) and burn's own.
     for exp_tanh in [true, false] {
         let cfg = HeadPoseNetConfig::new().with_exp_tanh(exp_tanh);
-        cpu.seed(11);
-        let net = cfg.init(&cpu);
+        let net = cfg.init_seeded(&cpu, 11);
         let dir = tempfile::tempdir().unwrap();
         let on_gpu = load(&save(&net, &dir), &cfg, &gpu);
         let a = values(net.forward(batch(&x, n, &cpu)));
@@ -105,14 +104,13 @@ fn wgpu_gradients_match_flex() {
     let Some(gpu) = wgpu() else { return };
     let cfg = HeadPoseNetConfig::new();
     let cpu = Device::flex();
-    cpu.seed(5);
     let n = 16;
     let x = inputs(n, 4);
     let t: Vec<f32> = (0..n * 3)
         .map(|i| ((i * 37 % 23) as f32 / 23.0) - 0.5)
         .collect();
     let dir = tempfile::tempdir().unwrap();
-    let weights = save(&cfg.init(&cpu), &dir);
+    let weights = save(&cfg.init_seeded(&cpu, 5), &dir);
     let step = |device: &Device| {
         let ad = device.clone().autodiff();
         let net = load(&weights, &cfg, &ad);

@@ -135,9 +135,8 @@ fn bench(a: &Args, reps: usize) -> Result<()> {
         }
         None => {
             let device = a.backend.device()?;
-            device.seed(1);
             let cfg = HeadPoseNetConfig::new();
-            (cfg.init(&device), cfg, device, 0.0)
+            (cfg.init_seeded(&device, 1), cfg, device, 0.0)
         }
     };
     let (depth, center) = match &a.depth {
