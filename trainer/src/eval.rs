@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use burn::config::Config;
 use burn::module::Module;
+use burn::store::ModuleRecord;
 use burn::tensor::Device;
 use headpose_core::pose::{geodesic_deg, rotation_vector_deg};
 use headpose_core::{Convention, EulerDeg};
@@ -88,10 +89,54 @@ pub fn default_engine(backend: BackendKind) -> Engine {
     }
 }
 
+/// The network shipped in `trainer/pretrained/` (how it was trained and what it measures: that
+/// folder's README.md), built into the binaries so that `predict` and `eval` work before any
+/// training run: what `--model` means when it is left out.
+pub mod pretrained {
+    /// Its `model.json`.
+    pub const MODEL_JSON: &str = include_str!("../pretrained/model.json");
+    /// Its weights (`best.bpk`, burnpack).
+    pub const WEIGHTS: &[u8] = include_bytes!("../pretrained/best.bpk");
+    /// Its `run.json`: the preprocessing, and the depth offset `predict --center-px` adds.
+    pub const RUN_JSON: &str = include_str!("../pretrained/run.json");
+    /// How reports and messages name it.
+    pub const NAME: &str = "the built-in pretrained model (trainer/pretrained)";
+}
+
 /// Load `RUN/best.bpk` with `RUN/model.json` (or a `.bpk` file with `model.json` beside it),
 /// with the default engine for `backend` ([`default_engine`]).
 pub fn load_trained(run: &Path, backend: BackendKind) -> Result<Trained> {
     load_trained_with(run, backend, default_engine(backend))
+}
+
+/// The built-in network ([`pretrained`]) on `backend` with `engine`.
+pub fn load_pretrained(backend: BackendKind, engine: Engine) -> Result<Trained> {
+    let config: HeadPoseNetConfig =
+        serde_json::from_str(pretrained::MODEL_JSON).context("reading the built-in model.json")?;
+    let record = ModuleRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(
+        pretrained::WEIGHTS.to_vec(),
+    ))
+    .map_err(|e| anyhow::anyhow!("{e}"))
+    .context("reading the built-in weights")?;
+    let info =
+        serde_json::from_str(pretrained::RUN_JSON).context("reading the built-in run.json")?;
+    assemble(
+        config,
+        record,
+        Some(info),
+        backend,
+        engine,
+        pretrained::NAME,
+    )
+}
+
+/// What `--model` gives: the run folder or `.bpk` file named, or the built-in network
+/// ([`pretrained`]) where none is.
+pub fn load_model(model: Option<&Path>, backend: BackendKind, engine: Engine) -> Result<Trained> {
+    match model {
+        Some(m) => load_trained_with(m, backend, engine),
+        None => load_pretrained(backend, engine),
+    }
 }
 
 /// [`load_trained`] with an explicit engine.
@@ -125,22 +170,41 @@ pub fn load_trained_with(run: &Path, backend: BackendKind, engine: Engine) -> Re
     let config = HeadPoseNetConfig::load(&cfg_path)
         .map_err(|e| anyhow::anyhow!("{e}"))
         .with_context(|| format!("reading {}", cfg_path.display()))?;
-    if config.sizes()[7] != 1 {
-        bail!(
-            "{}: input size {} is not supported",
-            cfg_path.display(),
-            config.input_size
-        );
-    }
-    let device = backend.device()?;
-    let net = config
-        .init(&device)
-        .try_load_file(&weights)
+    let record = ModuleRecord::load(&weights)
         .map_err(|e| anyhow::anyhow!("{e}"))
         .with_context(|| format!("loading weights {}", weights.display()))?;
     let info = std::fs::read(dir.join(RUN_INFO))
         .ok()
         .and_then(|b| serde_json::from_slice(&b).ok());
+    assemble(
+        config,
+        record,
+        info,
+        backend,
+        engine,
+        &format!("{}", weights.display()),
+    )
+}
+
+/// One network from its configuration and weights, wherever they were read from (`what` names
+/// the source in errors).
+fn assemble(
+    config: HeadPoseNetConfig,
+    record: ModuleRecord,
+    info: Option<RunInfo>,
+    backend: BackendKind,
+    engine: Engine,
+    what: &str,
+) -> Result<Trained> {
+    if config.sizes()[7] != 1 {
+        bail!("{what}: input size {} is not supported", config.input_size);
+    }
+    let device = backend.device()?;
+    let net = config
+        .init(&device)
+        .try_load_record(record)
+        .map_err(|e| anyhow::anyhow!("{e}"))
+        .with_context(|| format!("loading weights {what}"))?;
     let fast = match engine {
         Engine::Fast => Some(FastNet::from_burn(&net, &config)?),
         Engine::Burn => None,
@@ -649,6 +713,34 @@ pub fn plot_errors(dir: &Path, pred: &[[f64; 3]], truth: &[[f64; 3]]) -> Result<
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_built_in_network_is_the_one_in_its_folder() {
+        // The compiled-in bytes and the folder `--model trainer/pretrained` reads give the same
+        // outputs, on both engines: one network, whichever way it is named.
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("pretrained");
+        let size = 64 * 64;
+        let x: Vec<f32> = (0..2 * size)
+            .map(|i| ((i * 37 % 101) as f32 / 50.0) - 1.0)
+            .collect();
+        for engine in [Engine::Fast, Engine::Burn] {
+            let built_in = load_pretrained(BackendKind::Flex, engine).unwrap();
+            let folder = load_trained_with(&dir, BackendKind::Flex, engine).unwrap();
+            assert_eq!(built_in.config, folder.config);
+            let a = built_in.predict(x.clone(), 2).unwrap();
+            let b = folder.predict(x.clone(), 2).unwrap();
+            assert_eq!(a, b, "{engine:?}");
+            assert!(
+                a.iter().flatten().all(|v| v.is_finite() && v.abs() < 2.0),
+                "{a:?}"
+            );
+            let info = built_in.info.as_ref().expect("run.json");
+            assert_eq!(
+                info.preprocessing,
+                folder.info.as_ref().unwrap().preprocessing
+            );
+        }
+    }
 
     #[test]
     fn metrics_of_known_errors() {

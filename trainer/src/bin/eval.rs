@@ -7,7 +7,7 @@ use anyhow::{Context, Result};
 use clap::Parser;
 use headpose_train::BackendKind;
 use headpose_train::data::Source;
-use headpose_train::eval::{evaluate, load_trained, plot_errors, table};
+use headpose_train::eval::{default_engine, evaluate, load_model, plot_errors, pretrained, table};
 use headpose_train::protocol::{self, EvalDataset};
 
 /// Evaluate a trained run: MAE ± std per angle (pitch, roll, yaw), geodesic error, share of
@@ -17,8 +17,10 @@ use headpose_train::protocol::{self, EvalDataset};
 #[command(version, about, long_about)]
 struct Args {
     /// Run folder written by `train` (uses its best.bpk), or a .bpk file beside a model.json.
+    /// Default: the built-in pretrained network (trainer/pretrained/README.md says how it was
+    /// trained and what it measures).
     #[arg(long, value_name = "RUN")]
-    model: PathBuf,
+    model: Option<PathBuf>,
     /// Dataset folder written by `gen` to evaluate on (repeat for several; every frame is used).
     #[arg(long = "data", value_name = "DIR", required_unless_present = "dataset")]
     data: Vec<PathBuf>,
@@ -74,18 +76,20 @@ struct Args {
 }
 
 fn run(a: Args) -> Result<()> {
-    let mut trained = load_trained(&a.model, a.backend)?;
+    let mut trained = load_model(a.model.as_deref(), a.backend, default_engine(a.backend))?;
     trained.mirror_average = a.mirror_average;
     if !a.quiet {
         eprintln!("backend: {}", a.backend.describe(&trained.device));
+        if a.model.is_none() {
+            eprintln!("model: {}", pretrained::NAME);
+        }
     }
-    let run_dir = if a.model.is_file() {
-        a.model
-            .parent()
-            .map(|p| p.to_path_buf())
-            .unwrap_or_default()
-    } else {
-        a.model.clone()
+    // Reports and the crop cache go in the run folder; the built-in model has none, so its
+    // reports go in the current folder and its crops are not cached.
+    let run_dir = match &a.model {
+        Some(m) if m.is_file() => Some(m.parent().map(|p| p.to_path_buf()).unwrap_or_default()),
+        Some(m) => Some(m.clone()),
+        None => None,
     };
     let protocol = match (a.dataset, &a.root) {
         (Some(d), Some(root)) => Some(protocol::open(d, root)?),
@@ -100,9 +104,12 @@ fn run(a: Args) -> Result<()> {
         .file_name()
         .map(|n| n.to_string_lossy().to_string())
         .unwrap_or_else(|| "data".into());
-    let out = a
-        .out
-        .unwrap_or_else(|| run_dir.join(format!("eval-{name}")));
+    let out = a.out.unwrap_or_else(|| {
+        run_dir
+            .clone()
+            .unwrap_or_default()
+            .join(format!("eval-{name}"))
+    });
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let base = match &a.center_offset {
         None => [0.0; 3],
@@ -118,7 +125,7 @@ fn run(a: Args) -> Result<()> {
     for (i, &(offset, roll)) in placements.iter().enumerate() {
         let (store, skipped) = headpose_train::data::load_sources(
             &sources,
-            Some(&run_dir.join("data")),
+            run_dir.as_ref().map(|d| d.join("data")).as_deref(),
             a.max_frames,
             !a.quiet,
             a.skip_corrupt,
@@ -136,7 +143,10 @@ fn run(a: Args) -> Result<()> {
     }
     let (mut report, pred) = evaluate(&trained, &stores, !a.quiet)?;
     let store = &stores[0];
-    report.model = a.model.clone();
+    report.model = a
+        .model
+        .clone()
+        .unwrap_or_else(|| "built-in:trainer/pretrained".into());
     let truth: Vec<[f64; 3]> = store
         .meta
         .iter()

@@ -7,7 +7,7 @@ use anyhow::{Context, Result, bail};
 use clap::Parser;
 use glam::DVec3;
 use headpose_core::{CameraPreset, Convention, DepthImage, EulerDeg, HeadPose};
-use headpose_train::eval::{default_engine, load_trained_with};
+use headpose_train::eval::{default_engine, load_model, load_trained_with};
 use headpose_train::infer::{self, Engine};
 use headpose_train::plot::{COLORS, line, polygon, text};
 use headpose_train::preprocess::{self, CropGeometry, CropSpec};
@@ -20,8 +20,9 @@ use image::{Rgb, RgbImage};
 #[command(version, about, long_about)]
 struct Args {
     /// Run folder written by `train` (uses its best.bpk), or a .bpk file beside a model.json.
-    /// Optional with --bench (random weights then).
-    #[arg(long, value_name = "RUN", required_unless_present = "bench")]
+    /// Default: the built-in pretrained network (trainer/pretrained/README.md says how it was
+    /// trained and what it measures); with --bench, random weights.
+    #[arg(long, value_name = "RUN")]
     model: Option<PathBuf>,
     /// 16-bit grayscale depth PNG in millimetres (0 = no data), or a Biwi
     /// frame_XXXXX_depth.bin (its depth.cal gives the camera; its pose.txt or pose.bin the
@@ -235,11 +236,11 @@ fn run(a: Args) -> Result<()> {
         .camera
         .parse()
         .map_err(|e| anyhow::anyhow!("--camera: {e}"))?;
-    let (Some(model), Some(depth_path)) = (&a.model, &a.depth) else {
-        bail!("give --model RUN and --depth FILE.png");
+    let Some(depth_path) = &a.depth else {
+        bail!("give --depth FILE.png");
     };
     let engine = a.engine.unwrap_or(default_engine(a.backend));
-    let mut trained = load_trained_with(model, a.backend, engine)?;
+    let mut trained = load_model(a.model.as_deref(), a.backend, engine)?;
     trained.mirror_average = a.mirror_average;
     // A Biwi frame (frame_XXXXX_depth.bin): camera from the depth.cal beside it, ground truth
     // from its pose.txt / pose.bin, which also gives the head centre when none is passed (moved

@@ -1,0 +1,76 @@
+//! The network built into `eval` and `predict` (trainer/pretrained/): what a user gets before
+//! training anything. These fail if the shipped weights stop matching the preprocessing or the
+//! model code (a changed crop, normalisation or layer order reads as errors of tens of degrees).
+
+use std::path::Path;
+
+use headpose_tests::{ok, shared};
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// Mean absolute errors (pitch, roll, yaw) from an `eval` report.json.
+fn mae(report: &Path) -> [f64; 3] {
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(report).unwrap()).unwrap();
+    let text = v.to_string();
+    let get = |k: &str| {
+        v.pointer(&format!("/metrics/{k}/mean"))
+            .and_then(|x| x.as_f64())
+            .unwrap_or_else(|| panic!("report.json has no metrics.{k}.mean: {text}"))
+    };
+    [get("pitch"), get("roll"), get("yaw")]
+}
+
+#[test]
+fn the_built_in_model_reads_the_embedded_head() {
+    // The embedded procedural head is not what the network trained on (ICT FaceKit persons):
+    // measured 3.7 / 3.3 / 4.2 degrees on 200 frames, against 28 / 26 / 33 for the constant
+    // mean pose. 8 degrees leaves room for 24 frames' sampling error, not for a broken model.
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("heads");
+    let out = tmp.path().join("eval");
+    let gen_args = [
+        "--count",
+        "24",
+        "--out",
+        s(&data),
+        "--identities",
+        "1000..1008",
+    ];
+    ok("gen", &[&gen_args[..], &["--seed", "9", "-q"]].concat());
+    let table = ok("eval", &["--data", s(&data), "--out", s(&out), "--quiet"]);
+    assert!(table.contains("this model"), "{table}");
+    let m = mae(&out.join("report.json"));
+    assert!(
+        m.iter().all(|&e| e < 8.0),
+        "built-in model MAE {m:?} on the embedded head"
+    );
+    let v: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(v["model"], "built-in:trainer/pretrained", "{v}");
+}
+
+#[test]
+fn the_built_in_model_reads_the_real_biwi_fixtures() {
+    let Some(sh) = shared() else {
+        eprintln!("skipping: ../shared (the real Biwi fixture frames) is absent");
+        return;
+    };
+    // Geodesic errors measured 3.2 to 5.4 degrees on the three frames (one person, whose head
+    // centre Biwi defines differently: trainer/README.md, session 18).
+    let fx = sh.join("fixtures/biwi/fanelli_demo");
+    let tmp = tempfile::tempdir().unwrap();
+    for n in ["00100", "00200", "00300"] {
+        let depth = fx.join(format!("frame_{n}_depth.bin"));
+        let overlay = tmp.path().join(format!("{n}.png"));
+        let out = ok(
+            "predict",
+            &["--depth", s(&depth), "--overlay", s(&overlay), "--json"],
+        );
+        let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+        let err = v["geodesic_error_deg"].as_f64().unwrap();
+        assert!(err < 10.0, "frame {n}: geodesic error {err} degrees: {v}");
+        assert!(overlay.is_file(), "no overlay for frame {n}");
+    }
+}
