@@ -119,9 +119,21 @@ evaluate() { # RUN: the three test sets, and the uniform one with 27 crops
   score "$1" test-f-27 test-f --center-average 2.5 --roll-average 5
 }
 
+share_crops() { # NAME [train flags...]: a new warm restart reads the crops its --init cached
+  # The crop caches are named by their labels and crop geometry, so the run a stage starts from
+  # holds the same files for the same data: hard links save cropping 240,000 frames again
+  # (about 4 minutes a stage) and take no disk.
+  local name=$1 init=""; shift
+  while [[ $# -gt 0 ]]; do [[ "$1" == --init ]] && init=$2; shift; done
+  [[ -n "$init" && -d "$init/data" && ! -e "$R/$name/log.json" ]] || return 0
+  mkdir -p "$R/$name/data"
+  find "$init/data" -maxdepth 1 -name 'crops-*.bin' -exec ln -f -t "$R/$name/data" {} +
+}
+
 stage() { # NAME EPOCHS [train flags...]
   local name=$1 ep; ep=$(epochs "$2"); shift 2
   echo "== $name ($(date -u +%H:%M:%S))"
+  share_crops "$name" "$@"
   "$TRAIN" --synthetic --out "$R/$name" --epochs "$ep" --threads "$THREADS" --no-augment --quiet "$@"
   evaluate "$name"
   [[ "$name" != "$UNTIL" ]] || { echo "== stopped after $UNTIL"; exit 0; }

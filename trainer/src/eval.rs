@@ -182,7 +182,7 @@ pub fn load_trained_with(run: &Path, backend: BackendKind, engine: Engine) -> Re
         info,
         backend,
         engine,
-        &format!("{}", weights.display()),
+        &weights.display().to_string(),
     )
 }
 
