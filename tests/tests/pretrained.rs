@@ -25,7 +25,7 @@ fn mae(report: &Path) -> [f64; 3] {
 #[test]
 fn the_built_in_model_reads_the_embedded_head() {
     // The embedded procedural head is not what the network trained on (ICT FaceKit persons):
-    // measured 3.65 / 3.25 / 4.17 degrees on 200 frames (X5), against 28 / 26 / 33 for the constant
+    // measured 3.63 / 3.25 / 4.15 degrees on 200 frames (X6), against 28 / 26 / 33 for the constant
     // mean pose. 8 degrees leaves room for 24 frames' sampling error, not for a broken model.
     let tmp = tempfile::tempdir().unwrap();
     let data = tmp.path().join("heads");
@@ -57,7 +57,7 @@ fn the_built_in_model_reads_the_real_biwi_fixtures() {
         eprintln!("skipping: ../shared (the real Biwi fixture frames) is absent");
         return;
     };
-    // Geodesic errors measured 2.8, 5.7 and 5.7 degrees on the three frames with X5 (one
+    // Geodesic errors measured 2.8, 5.6 and 5.7 degrees on the three frames with X6 (one
     // person, whose head centre Biwi defines differently: trainer/README.md, session 18).
     let fx = sh.join("fixtures/biwi/fanelli_demo");
     let tmp = tempfile::tempdir().unwrap();
