@@ -53,6 +53,9 @@
 #   X8   X7 + 5 epochs                                      uniform 1.96 / 2.18 / 1.47,
 #                                                           27 crops 1.86 / 2.05 / 1.39  (session 30)
 #   Xc: not yet measured
+#   Session 33 rebuilt T2d to X6 on a 2-core AMD EPYC (T2d 56-75 s an epoch, X3-X6 161-222 s),
+#   each to the hundredth of the numbers above; X6 is kept in trainer/pretrained, the built-in
+#   network of eval and predict, so a later chain can start from it (--init trainer/pretrained).
 #   (Not stages: X7 widened, `train ... --init X7 --filters 40 --features 160 --hidden 112`
 #   with X8's flags, W8 in trainer/README.md's session 30, 27 crops 1.86 / 2.04 / 1.39; W9 and
 #   W10, 4 and 5 more epochs of the same command, 27 crops 1.85 / 2.04 / 1.38 and 1.84 / 2.01 /
