@@ -125,7 +125,7 @@ evaluate() { # RUN: the three test sets, and the uniform one with 27 crops
 share_crops() { # NAME [train flags...]: a new warm restart reads the crops its --init cached
   # The crop caches are named by their labels and crop geometry, so the run a stage starts from
   # holds the same files for the same data: hard links save cropping 240,000 frames again
-  # (about 4 minutes a stage) and take no disk.
+  # (3-3.5 minutes a stage in session 33) and take no disk.
   local name=$1 init=""; shift
   while [[ $# -gt 0 ]]; do [[ "$1" == --init ]] && init=$2; shift; done
   [[ -n "$init" && -d "$init/data" && ! -e "$R/$name/log.json" ]] || return 0

@@ -10,14 +10,12 @@ fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
 
-/// Mean absolute errors (pitch, roll, yaw) from an `eval` report.json.
-fn mae(report: &Path) -> [f64; 3] {
-    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(report).unwrap()).unwrap();
-    let text = v.to_string();
+/// Mean absolute errors (pitch, roll, yaw) of an `eval` report.json.
+fn mae(report: &serde_json::Value) -> [f64; 3] {
     let get = |k: &str| {
-        v.pointer(&format!("/metrics/{k}/mean"))
-            .and_then(|x| x.as_f64())
-            .unwrap_or_else(|| panic!("report.json has no metrics.{k}.mean: {text}"))
+        report["metrics"][k]["mean"]
+            .as_f64()
+            .unwrap_or_else(|| panic!("report.json has no metrics.{k}.mean: {report}"))
     };
     [get("pitch"), get("roll"), get("yaw")]
 }
@@ -41,13 +39,13 @@ fn the_built_in_model_reads_the_embedded_head() {
     ok("gen", &[&gen_args[..], &["--seed", "9", "-q"]].concat());
     let table = ok("eval", &["--data", s(&data), "--out", s(&out), "--quiet"]);
     assert!(table.contains("this model"), "{table}");
-    let m = mae(&out.join("report.json"));
+    let v: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
+    let m = mae(&v);
     assert!(
         m.iter().all(|&e| e < 8.0),
         "built-in model MAE {m:?} on the embedded head"
     );
-    let v: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
     assert_eq!(v["model"], "built-in:trainer/pretrained", "{v}");
 }
 

@@ -17,7 +17,7 @@ use crate::infer::{Engine, FastNet};
 use crate::model::{HeadPoseNet, HeadPoseNetConfig};
 use crate::plot::{Panel, Series, save_panels};
 use crate::preprocess;
-use crate::train::{self, BEST, MODEL_CONFIG, RUN_INFO, RunInfo};
+use crate::train::{self, MODEL_CONFIG, RUN_INFO, RunInfo};
 
 /// A trained network ready for inference.
 pub struct Trained {
@@ -99,8 +99,10 @@ pub mod pretrained {
     pub const WEIGHTS: &[u8] = include_bytes!("../pretrained/best.bpk");
     /// Its `run.json`: the preprocessing, and the depth offset `predict --center-px` adds.
     pub const RUN_JSON: &str = include_str!("../pretrained/run.json");
-    /// How reports and messages name it.
+    /// How messages name it.
     pub const NAME: &str = "the built-in pretrained model (trainer/pretrained)";
+    /// What `eval`'s report.json gives as its `model`.
+    pub const REPORT_ID: &str = "built-in:trainer/pretrained";
 }
 
 /// Load `RUN/best.bpk` with `RUN/model.json` (or a `.bpk` file with `model.json` beside it),
@@ -141,19 +143,13 @@ pub fn load_model(model: Option<&Path>, backend: BackendKind, engine: Engine) ->
 
 /// [`load_trained`] with an explicit engine.
 pub fn load_trained_with(run: &Path, backend: BackendKind, engine: Engine) -> Result<Trained> {
-    let (dir, weights) = if run.is_file() {
-        (
-            run.parent().map(Path::to_path_buf).unwrap_or_default(),
-            run.to_path_buf(),
-        )
-    } else if run.is_dir() {
-        (run.to_path_buf(), run.join(BEST))
-    } else {
+    if !run.exists() {
         bail!(
             "model {} does not exist (give a run folder written by `train`)",
             run.display()
         );
-    };
+    }
+    let (dir, weights) = train::run_paths(run);
     let cfg_path = dir.join(MODEL_CONFIG);
     if !cfg_path.is_file() {
         bail!(

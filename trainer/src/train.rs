@@ -1064,15 +1064,16 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
     Ok(TrainOutcome { log, info })
 }
 
-/// `init` as a run folder (its best.bpk) or a .bpk file: the folder holding its model.json,
-/// and the weights file.
-fn init_paths(init: &Path) -> (PathBuf, PathBuf) {
-    if init.is_dir() {
-        (init.to_path_buf(), init.join(BEST))
+/// A model named as a run folder (its best.bpk) or a .bpk file: the folder holding its
+/// model.json (and run.json, and the crop cache), and the weights file. What `--init` and
+/// `--model` both accept.
+pub fn run_paths(model: &Path) -> (PathBuf, PathBuf) {
+    if model.is_dir() {
+        (model.to_path_buf(), model.join(BEST))
     } else {
         (
-            init.parent().map(Path::to_path_buf).unwrap_or_default(),
-            init.to_path_buf(),
+            model.parent().map(Path::to_path_buf).unwrap_or_default(),
+            model.to_path_buf(),
         )
     }
 }
@@ -1080,7 +1081,7 @@ fn init_paths(init: &Path) -> (PathBuf, PathBuf) {
 /// The architecture of the run (or .bpk beside a model.json) that `--init` starts from, so a
 /// warm restart or fine-tune of a non-default network needs no architecture flags.
 pub fn init_model_config(init: &Path) -> Result<HeadPoseNetConfig> {
-    let cfg_path = init_paths(init).0.join(MODEL_CONFIG);
+    let cfg_path = run_paths(init).0.join(MODEL_CONFIG);
     HeadPoseNetConfig::load(&cfg_path)
         .map_err(|e| anyhow::anyhow!("{e}"))
         .with_context(|| format!("reading {} (the model to start from)", cfg_path.display()))
@@ -1102,7 +1103,7 @@ fn load_init(
     seed: u64,
 ) -> Result<HeadPoseNet> {
     let theirs = init_model_config(init)?;
-    let (dir, file) = init_paths(init);
+    let (dir, file) = run_paths(init);
     let load = |net: HeadPoseNet| {
         net.try_load_file(&file)
             .map_err(|e| anyhow::anyhow!("{e}"))

@@ -9,6 +9,7 @@ use headpose_train::BackendKind;
 use headpose_train::data::Source;
 use headpose_train::eval::{default_engine, evaluate, load_model, plot_errors, pretrained, table};
 use headpose_train::protocol::{self, EvalDataset};
+use headpose_train::train::run_paths;
 
 /// Evaluate a trained run: MAE ± std per angle (pitch, roll, yaw), geodesic error, share of
 /// frames under 5/10/15 degrees, per-frame error plot, error-versus-angle histograms, a JSON
@@ -86,11 +87,7 @@ fn run(a: Args) -> Result<()> {
     }
     // Reports and the crop cache go in the run folder; the built-in model has none, so its
     // reports go in the current folder and its crops are not cached.
-    let run_dir = match &a.model {
-        Some(m) if m.is_file() => Some(m.parent().map(|p| p.to_path_buf()).unwrap_or_default()),
-        Some(m) => Some(m.clone()),
-        None => None,
-    };
+    let run_dir = a.model.as_deref().map(|m| run_paths(m).0);
     let protocol = match (a.dataset, &a.root) {
         (Some(d), Some(root)) => Some(protocol::open(d, root)?),
         _ => None,
@@ -146,7 +143,7 @@ fn run(a: Args) -> Result<()> {
     report.model = a
         .model
         .clone()
-        .unwrap_or_else(|| "built-in:trainer/pretrained".into());
+        .unwrap_or_else(|| pretrained::REPORT_ID.into());
     let truth: Vec<[f64; 3]> = store
         .meta
         .iter()
