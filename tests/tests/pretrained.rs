@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use headpose_tests::{ok, shared};
+use headpose_tests::{fails, ok, shared};
 
 fn s(p: &Path) -> &str {
     p.to_str().unwrap()
@@ -47,6 +47,13 @@ fn the_built_in_model_reads_the_embedded_head() {
         "built-in model MAE {m:?} on the embedded head"
     );
     assert_eq!(v["model"], "built-in:trainer/pretrained", "{v}");
+    // A --model that is not there is an error naming it, not a silent fall-back to this one.
+    let missing = tmp.path().join("no-such-run");
+    let err = fails("eval", &["--model", s(&missing), "--data", s(&data)]);
+    assert!(
+        err.contains("no-such-run") && err.contains("does not exist"),
+        "{err}"
+    );
 }
 
 #[test]
