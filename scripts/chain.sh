@@ -8,21 +8,26 @@
 #                    [--threads N]
 #
 #   --chain NAME  short (default): low weight decay from the start, then no decay (sessions 26-27);
-#                 long: the paper's decay until SZ2, as sessions 20-25 ran it
+#                 long: the paper's decay until SZ2, as sessions 20-25 ran it;
+#                 wide: X6 widened to 48 / 192 / 128 and trained on 6,000 persons no earlier
+#                 stage saw (session 34); needs R/X6 (--chain short --until X6, or X6's run
+#                 folder: trainer/pretrained as of commit c0bd3f4)
 #   --work DIR    where D/ (datasets) and R/ (runs) go (default ./chain-work, git-ignored)
 #   --meshes DIR  the ICT FaceKit folder (default ../shared/meshes/ict-facekit)
 #   --until STAGE stop after this stage (default: the chain's last uniform-pose stage, X8 or WD0);
 #                 stages, in order:
 #                 short: T2d X1 X2 X3 X4 X5 X6 X7 X8 Xc
 #                 long:  F2 F2w F2y F2z TZ SZ SZ2 WD WD0 WDc
+#                 wide:  V1 V2 V3 V4
 #   --smoke       every count / 400 and every stage 1 epoch: checks that the recipe runs (minutes)
 #   --threads N   training threads (default 2, as every recorded run)
 #
 # Rerunning resumes: `gen` finishes an interrupted dataset (a finished one is left as it is), `train`
 # resumes an interrupted run and returns at once from a finished one. Evaluations go to
 # R/<RUN>/eval-<set>/ (report.json, plots; the printout beside it) and a line each to R/summary.tsv
-# (run, set, pitch / roll / yaw / geodesic mean error); set test-f-27 is the uniform set with 27
-# test-time crops (`eval --center-average 2.5 --roll-average 5`).
+# (run, set, pitch / roll / yaw / geodesic mean error); a set named -27 is read with 27
+# test-time crops (`eval --center-average 2.5 --roll-average 5`); dev-f and test-g are two more
+# uniform sets of unseen persons (ids 1100-1129, 1200-1259), the three together the goal's test.
 #
 # Recorded results (pitch / roll / yaw MAE, degrees; uniform = D/test-f, Biwi-like = test-biwi-f
 # and test-biwi2-f), 2 threads on this project's 2-core machines: 96-105 s per 80,000-frame
@@ -82,7 +87,8 @@ done
 case "$CHAIN" in
   short) STAGES=(T2d X1 X2 X3 X4 X5 X6 X7 X8 Xc) LAST=X8 ;;
   long) STAGES=(F2 F2w F2y F2z TZ SZ SZ2 WD WD0 WDc) LAST=WD0 ;;
-  *) echo "error: --chain '$CHAIN' is not short or long" >&2; exit 2 ;;
+  wide) STAGES=(V1 V2 V3 V4) LAST=V4 ;;
+  *) echo "error: --chain '$CHAIN' is not short, long or wide" >&2; exit 2 ;;
 esac
 UNTIL="${UNTIL:-$LAST}"
 [[ " ${STAGES[*]} " == *" $UNTIL "* ]] || { echo "error: --until '$UNTIL' is not a stage: ${STAGES[*]}" >&2; exit 2; }
@@ -116,10 +122,12 @@ score() { # RUN SET DATASET [eval flags...]: skipped where the report is newer t
   printf '%s\t%s\t%s\n' "$run" "$set" "$row" >> "$R/summary.tsv"
 }
 
-evaluate() { # RUN: the three test sets, and the uniform one with 27 crops
+evaluate() { # RUN: the test sets with one crop, and the uniform ones with 27
   local set
   for set in test-f test-biwi-f test-biwi2-f; do score "$1" "$set" "$set"; done
-  score "$1" test-f-27 test-f --center-average 2.5 --roll-average 5
+  for set in test-f dev-f test-g; do
+    score "$1" "$set-27" "$set" --center-average 2.5 --roll-average 5
+  done
 }
 
 share_crops() { # NAME [train flags...]: a new warm restart reads the crops its --init cached
@@ -146,9 +154,11 @@ stage() { # NAME EPOCHS [train flags...]
 dataset test-f 1500 1000..1030 1
 dataset test-biwi-f 1500 1000..1030 1 --poses biwi
 dataset test-biwi2-f 1500 2000..2030 5 --poses biwi
+dataset dev-f 1500 1100..1130 3
+dataset test-g 3000 1200..1260 7
 # Training sets: 2,000 persons (3000-4999), up to three draws of 80,000 frames; 200 others at
 # Biwi-like poses.
-dataset train-f 80000 3000..5000 20
+[[ "$CHAIN" == wide ]] || dataset train-f 80000 3000..5000 20
 F=(--data "$D/train-f") FF=(--data "$D/train-f" --data "$D/train-f21")
 F3=("${FF[@]}" --data "$D/train-f22")
 
@@ -169,6 +179,25 @@ chain_short() {
   dataset train-biwi-f 40000 0..200 3 --poses biwi
   stage Xc 6 --data "$D/train-biwi-f" --init "$R/X8" --crop tilt --weight-decay 5e-5 \
     --lr-start 0.005 --lr-end 0.0002
+}
+
+chain_wide() {
+  # The network fits the persons it trained on better than new ones after 175 epochs (session
+  # 32), so the wider network trains on new persons: three draws of 2,000 each, none of them in
+  # train-f, f21 or f22 (ids 3000-4999) or the test sets.
+  [[ -f "$R/X6/best.bpk" ]] || {
+    echo "error: the wide chain starts from X6: no $R/X6/best.bpk (run --chain short --until X6," \
+      "or copy X6's run folder there: trainer/pretrained as of commit c0bd3f4)" >&2; exit 2; }
+  dataset train-n23 80000 7000..9000 23
+  dataset train-n24 80000 5000..7000 24
+  dataset train-n25 80000 9000..11000 25
+  local N=(--data "$D/train-n23" --data "$D/train-n24" --data "$D/train-n25")
+  local X=(--crop tilt --weight-decay 0)
+  stage V1 5 "${N[@]}" "${X[@]}" --init "$R/X6" --filters 48 --features 192 --hidden 128 \
+    --lr-start 0.002 --lr-end 0.00003
+  stage V2 5 "${N[@]}" "${X[@]}" --init "$R/V1" --lr-start 0.002 --lr-end 0.00003
+  stage V3 4 "${N[@]}" "${X[@]}" --init "$R/V2" --lr-start 0.002 --lr-end 0.00003
+  stage V4 2 "${N[@]}" "${X[@]}" --init "$R/V3" --lr-start 0.001 --lr-end 0.00003
 }
 
 chain_long() {

@@ -63,6 +63,16 @@ impl SimdLevel {
     /// Run `op` compiled for this level.
     pub(crate) fn run<Op: pulp::WithSimd>(self, op: Op) -> Op::Output {
         match self {
+            // Not `pulp::Arch::new()`: with the features burn-flex's gemm builds pulp with
+            // (x86-v4 without x86-v3) it knows only AVX-512 and scalar, so an AVX2 CPU ran the
+            // scalar path, its f32 fused multiply-adds emulated in software (session 35: a
+            // 27-crop evaluation ran over 20 minutes on an AMD EPYC without AVX-512).
+            #[cfg(target_arch = "x86_64")]
+            SimdLevel::Best => match pulp::x86::V4::try_new() {
+                Some(s) => Simd::vectorize(s, op),
+                None => SimdLevel::Avx2.run(op),
+            },
+            #[cfg(not(target_arch = "x86_64"))]
             SimdLevel::Best => pulp::Arch::new().dispatch(op),
             #[cfg(target_arch = "x86_64")]
             SimdLevel::Avx2 => match pulp::x86::V3::try_new() {
@@ -851,7 +861,7 @@ pub fn simd_name() -> &'static str {
             }
         }
     }
-    pulp::Arch::new().dispatch(Name)
+    SimdLevel::Best.run(Name)
 }
 
 fn median_ms(mut v: Vec<f64>) -> f64 {
@@ -963,6 +973,26 @@ pub fn bench(
 mod tests {
     use super::*;
     use burn::tensor::{Device, Distribution, TensorData};
+
+    #[test]
+    fn best_level_uses_the_vector_units_the_cpu_has() {
+        #[cfg(target_arch = "x86_64")]
+        {
+            let avx512 = is_x86_feature_detected!("avx512f")
+                && is_x86_feature_detected!("avx512bw")
+                && is_x86_feature_detected!("avx512cd")
+                && is_x86_feature_detected!("avx512dq")
+                && is_x86_feature_detected!("avx512vl");
+            let want = if avx512 {
+                "16 lanes (AVX-512)"
+            } else if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
+                "8 lanes (AVX2 + FMA)"
+            } else {
+                "scalar"
+            };
+            assert_eq!(simd_name(), want);
+        }
+    }
 
     #[test]
     fn tanh_approx_is_tanh() {
