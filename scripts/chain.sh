@@ -193,7 +193,9 @@ chain_wide() {
   dataset train-n25 80000 9000..11000 25
   local N=(--data "$D/train-n23" --data "$D/train-n24" --data "$D/train-n25")
   local X=(--crop tilt --weight-decay 0)
-  stage V1 5 "${N[@]}" "${X[@]}" --init "$R/X6" --filters 48 --features 192 --hidden 128 \
+  # V1 is one epoch: on an AVX2-only 2-core machine a wide epoch over the 240,000 frames takes
+  # over 15 minutes (session 35), and a session has about three hours.
+  stage V1 1 "${N[@]}" "${X[@]}" --init "$R/X6" --filters 48 --features 192 --hidden 128 \
     --lr-start 0.002 --lr-end 0.00003
   stage V2 5 "${N[@]}" "${X[@]}" --init "$R/V1" --lr-start 0.002 --lr-end 0.00003
   stage V3 4 "${N[@]}" "${X[@]}" --init "$R/V2" --lr-start 0.002 --lr-end 0.00003
