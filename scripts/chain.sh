@@ -11,7 +11,9 @@
 #                 long: the paper's decay until SZ2, as sessions 20-25 ran it;
 #                 wide: X6 widened to 48 / 192 / 128 and trained on 6,000 persons no earlier
 #                 stage saw (session 34); needs R/X6 (--chain short --until X6, or X6's run
-#                 folder: trainer/pretrained as of commit c0bd3f4)
+#                 folder: trainer/pretrained as of commit c0bd3f4);
+#                 fresh: X6 as it is (30 / 120 / 84) on those 6,000 new persons (session 36),
+#                 X7's restart with only the persons changed; needs R/X6 as wide does
 #   --work DIR    where D/ (datasets) and R/ (runs) go (default ./chain-work, git-ignored)
 #   --meshes DIR  the ICT FaceKit folder (default ../shared/meshes/ict-facekit)
 #   --until STAGE stop after this stage (default: the chain's last uniform-pose stage, X8 or WD0);
@@ -19,6 +21,7 @@
 #                 short: T2d X1 X2 X3 X4 X5 X6 X7 X8 Xc
 #                 long:  F2 F2w F2y F2z TZ SZ SZ2 WD WD0 WDc
 #                 wide:  V1 V2 V3 V4
+#                 fresh: Y1 Y2
 #   --smoke       every count / 400 and every stage 1 epoch: checks that the recipe runs (minutes)
 #   --threads N   training threads (default 2, as every recorded run)
 #
@@ -88,7 +91,8 @@ case "$CHAIN" in
   short) STAGES=(T2d X1 X2 X3 X4 X5 X6 X7 X8 Xc) LAST=X8 ;;
   long) STAGES=(F2 F2w F2y F2z TZ SZ SZ2 WD WD0 WDc) LAST=WD0 ;;
   wide) STAGES=(V1 V2 V3 V4) LAST=V4 ;;
-  *) echo "error: --chain '$CHAIN' is not short, long or wide" >&2; exit 2 ;;
+  fresh) STAGES=(Y1 Y2) LAST=Y2 ;;
+  *) echo "error: --chain '$CHAIN' is not short, long, wide or fresh" >&2; exit 2 ;;
 esac
 UNTIL="${UNTIL:-$LAST}"
 [[ " ${STAGES[*]} " == *" $UNTIL "* ]] || { echo "error: --until '$UNTIL' is not a stage: ${STAGES[*]}" >&2; exit 2; }
@@ -158,7 +162,7 @@ dataset dev-f 1500 1100..1130 3
 dataset test-g 3000 1200..1260 7
 # Training sets: 2,000 persons (3000-4999), up to three draws of 80,000 frames; 200 others at
 # Biwi-like poses.
-[[ "$CHAIN" == wide ]] || dataset train-f 80000 3000..5000 20
+[[ "$CHAIN" == wide || "$CHAIN" == fresh ]] || dataset train-f 80000 3000..5000 20
 F=(--data "$D/train-f") FF=(--data "$D/train-f" --data "$D/train-f21")
 F3=("${FF[@]}" --data "$D/train-f22")
 
@@ -181,17 +185,21 @@ chain_short() {
     --lr-start 0.005 --lr-end 0.0002
 }
 
-chain_wide() {
-  # The network fits the persons it trained on better than new ones after 175 epochs (session
-  # 32), so the wider network trains on new persons: three draws of 2,000 each, none of them in
-  # train-f, f21 or f22 (ids 3000-4999) or the test sets.
+new_persons() { # the three draws of persons no stage of the short chain saw, after X6
   [[ -f "$R/X6/best.bpk" ]] || {
-    echo "error: the wide chain starts from X6: no $R/X6/best.bpk (run --chain short --until X6," \
+    echo "error: the $CHAIN chain starts from X6: no $R/X6/best.bpk (run --chain short --until X6," \
       "or copy X6's run folder there: trainer/pretrained as of commit c0bd3f4)" >&2; exit 2; }
   dataset train-n23 80000 7000..9000 23
   dataset train-n24 80000 5000..7000 24
   dataset train-n25 80000 9000..11000 25
-  local N=(--data "$D/train-n23" --data "$D/train-n24" --data "$D/train-n25")
+  N=(--data "$D/train-n23" --data "$D/train-n24" --data "$D/train-n25")
+}
+
+chain_wide() {
+  # The network fits the persons it trained on better than new ones after 175 epochs (session
+  # 32), so the wider network trains on new persons: three draws of 2,000 each, none of them in
+  # train-f, f21 or f22 (ids 3000-4999) or the test sets.
+  local N; new_persons
   local X=(--crop tilt --weight-decay 0)
   # V1 is one epoch: on an AVX2-only 2-core machine a wide epoch over the 240,000 frames takes
   # over 15 minutes (session 35), and a session has about three hours.
@@ -200,6 +208,16 @@ chain_wide() {
   stage V2 5 "${N[@]}" "${X[@]}" --init "$R/V1" --lr-start 0.002 --lr-end 0.00003
   stage V3 4 "${N[@]}" "${X[@]}" --init "$R/V2" --lr-start 0.002 --lr-end 0.00003
   stage V4 2 "${N[@]}" "${X[@]}" --init "$R/V3" --lr-start 0.001 --lr-end 0.00003
+}
+
+chain_fresh() {
+  # X7's command with X6's 6,000 training persons swapped for 6,000 new ones: the built-in
+  # network's size (and so its timings) stay, and X7 (27 crops 1.87 / 2.06 / 1.40 on test-f)
+  # is the control.
+  local N; new_persons
+  local X=(--crop tilt --weight-decay 0)
+  stage Y1 5 "${N[@]}" "${X[@]}" --init "$R/X6" --lr-start 0.002 --lr-end 0.00003
+  stage Y2 5 "${N[@]}" "${X[@]}" --init "$R/Y1" --lr-start 0.002 --lr-end 0.00003
 }
 
 chain_long() {
