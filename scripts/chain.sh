@@ -13,7 +13,8 @@
 #                 stage saw (session 34); needs R/X6 (--chain short --until X6, or X6's run
 #                 folder: trainer/pretrained as of commit c0bd3f4);
 #                 fresh: X6 as it is (30 / 120 / 84) on those 6,000 new persons (session 36),
-#                 X7's restart with only the persons changed; needs R/X6 as wide does
+#                 X7's restart with only the persons changed; needs R/X6 as wide does.
+#                 Y1 measured 0.00-0.02 better than X6 (trainer/README.md, sessions 35-36)
 #   --work DIR    where D/ (datasets) and R/ (runs) go (default ./chain-work, git-ignored)
 #   --meshes DIR  the ICT FaceKit folder (default ../shared/meshes/ict-facekit)
 #   --until STAGE stop after this stage (default: the chain's last uniform-pose stage, X8 or WD0);
