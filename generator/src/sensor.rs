@@ -900,41 +900,95 @@ fn kinect_v1_in(
     out
 }
 
+/// What stage 0 reads in every row of a frame, computed once (and the work buffers sized) for
+/// [`v1_surfaces`] and the whole-row version its test compares against.
+struct V1Frame<'a> {
+    t: &'a RenderTarget,
+    iw: usize,
+    w: usize,
+    fy: f32,
+    cy: f32,
+    wall_z: f32,
+    wall_k: f32,
+    doff: f32,
+    c: f32,
+    /// Grazing-angle dropout (radians): probability 0 below `a0`, rising to 1 over `ramp`.
+    a0: f32,
+    cos_a0: f32,
+    ramp: f32,
+    th_max: f32,
+    bl: f32,
+    z_min: f64,
+    inv_z: &'a [f32],
+}
+
+impl<'a> V1Frame<'a> {
+    fn new(view: &SceneView<'a>, d: &KinectV1Drawn, r: &Region, wk: &mut V1Work) -> Self {
+        let t = view.target;
+        let n = r.len();
+        let (fx, fy, cx, cy) = (
+            view.k.fx as f32,
+            view.k.fy as f32,
+            view.k.cx as f32,
+            view.k.cy as f32,
+        );
+        sized(&mut wk.taps, n);
+        sized(&mut wk.kraw, n);
+        wk.spans.clear();
+        let rows = &mut wk.rows;
+        rows.resize(r.w);
+        for x in 0..r.w {
+            rows.xf[x] = (x + r.x0) as f32;
+            rows.ray_x[x] = (rows.xf[x] - cx) / fx;
+        }
+        let (a0, a1) = (
+            d.angle_start_deg.to_radians() as f32,
+            d.angle_end_deg.to_radians() as f32,
+        );
+        V1Frame {
+            t,
+            iw: t.width as usize,
+            w: r.w,
+            fy,
+            cy,
+            wall_z: d.wall_mm as f32,
+            wall_k: kinect_raw(d.wall_mm) as f32,
+            doff: kinect::DOFF as f32,
+            c: kinect::C as f32,
+            a0,
+            cos_a0: a0.cos(),
+            ramp: (a1 - a0).max(1e-3),
+            th_max: 89f32.to_radians(),
+            bl: d.baseline_mm as f32,
+            z_min: d.z_min_mm,
+            inv_z: t.inv_z(),
+        }
+    }
+}
+
 /// Stage 0: depth, owner (person or wall), incidence cosine and material per pixel; stage 1:
 /// projector shadow, by a right-to-left row scan (kinect.md 1.5); stage 3: raw disparity.
 #[inline(never)]
 fn v1_surfaces(view: &SceneView, d: &KinectV1Drawn, fb32: f32, r: &Region, wk: &mut V1Work) {
-    let t = view.target;
-    let iw = t.width as usize;
-    let (w, n) = (r.w, r.len());
-    let (fx, fy, cx, cy) = (
-        view.k.fx as f32,
-        view.k.fy as f32,
-        view.k.cx as f32,
-        view.k.cy as f32,
-    );
-    sized(&mut wk.taps, n);
-    sized(&mut wk.kraw, n);
-    wk.spans.clear();
+    let V1Frame {
+        t,
+        iw,
+        w,
+        fy,
+        cy,
+        wall_z,
+        wall_k,
+        doff,
+        c,
+        a0,
+        cos_a0,
+        ramp,
+        th_max,
+        bl,
+        z_min,
+        inv_z,
+    } = V1Frame::new(view, d, r, wk);
     let rows = &mut wk.rows;
-    rows.resize(w);
-    for x in 0..w {
-        rows.xf[x] = (x + r.x0) as f32;
-        rows.ray_x[x] = (rows.xf[x] - cx) / fx;
-    }
-    let wall_z = d.wall_mm as f32;
-    let wall_k = kinect_raw(d.wall_mm) as f32;
-    let (doff, c) = (kinect::DOFF as f32, kinect::C as f32);
-    let (a0, a1) = (
-        d.angle_start_deg.to_radians() as f32,
-        d.angle_end_deg.to_radians() as f32,
-    );
-    let cos_a0 = a0.cos();
-    let ramp = (a1 - a0).max(1e-3);
-    let th_max = 89f32.to_radians();
-    let bl = d.baseline_mm as f32;
-    let z_min = d.z_min_mm;
-    let inv_z = t.inv_z();
     for y in 0..r.h {
         let gy = y + r.y0;
         let g0 = gy * iw + r.x0;
@@ -2039,37 +2093,25 @@ mod tests {
         r: &Region,
         wk: &mut V1Work,
     ) {
-        let t = view.target;
-        let iw = t.width as usize;
-        let (w, n) = (r.w, r.len());
-        let (fx, fy, cx, cy) = (
-            view.k.fx as f32,
-            view.k.fy as f32,
-            view.k.cx as f32,
-            view.k.cy as f32,
-        );
-        sized(&mut wk.taps, n);
-        sized(&mut wk.kraw, n);
-        wk.spans.clear();
+        let V1Frame {
+            t,
+            iw,
+            w,
+            fy,
+            cy,
+            wall_z,
+            wall_k,
+            doff,
+            c,
+            a0,
+            cos_a0,
+            ramp,
+            th_max,
+            bl,
+            z_min,
+            inv_z,
+        } = V1Frame::new(view, d, r, wk);
         let rows = &mut wk.rows;
-        rows.resize(w);
-        for x in 0..w {
-            rows.xf[x] = (x + r.x0) as f32;
-            rows.ray_x[x] = (rows.xf[x] - cx) / fx;
-        }
-        let wall_z = d.wall_mm as f32;
-        let wall_k = kinect_raw(d.wall_mm) as f32;
-        let (doff, c) = (kinect::DOFF as f32, kinect::C as f32);
-        let (a0, a1) = (
-            d.angle_start_deg.to_radians() as f32,
-            d.angle_end_deg.to_radians() as f32,
-        );
-        let cos_a0 = a0.cos();
-        let ramp = (a1 - a0).max(1e-3);
-        let th_max = 89f32.to_radians();
-        let bl = d.baseline_mm as f32;
-        let z_min = d.z_min_mm;
-        let inv_z = t.inv_z();
         for y in 0..r.h {
             let gy = y + r.y0;
             let g0 = gy * iw + r.x0;
