@@ -14,7 +14,8 @@
 #                 folder: trainer/pretrained as of commit c0bd3f4);
 #                 fresh: X6 as it is (30 / 120 / 84) on those 6,000 new persons (session 36),
 #                 X7's restart with only the persons changed; needs R/X6 as wide does.
-#                 Y1 measured 0.00-0.02 better than X6 (trainer/README.md, sessions 35-36)
+#                 Y1 measured 0.00-0.02 better than X6, Y2 0.01 more (trainer/README.md,
+#                 sessions 35-36)
 #   --work DIR    where D/ (datasets) and R/ (runs) go (default ./chain-work, git-ignored)
 #   --meshes DIR  the ICT FaceKit folder (default ../shared/meshes/ict-facekit)
 #   --until STAGE stop after this stage (default: the chain's last uniform-pose stage, X8 or WD0);
