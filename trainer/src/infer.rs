@@ -974,24 +974,24 @@ mod tests {
     use super::*;
     use burn::tensor::{Device, Distribution, TensorData};
 
+    /// x86 only: elsewhere there is no second vector level for `Best` to miss.
     #[test]
+    #[cfg(target_arch = "x86_64")]
     fn best_level_uses_the_vector_units_the_cpu_has() {
-        #[cfg(target_arch = "x86_64")]
-        {
-            let avx512 = is_x86_feature_detected!("avx512f")
-                && is_x86_feature_detected!("avx512bw")
-                && is_x86_feature_detected!("avx512cd")
-                && is_x86_feature_detected!("avx512dq")
-                && is_x86_feature_detected!("avx512vl");
-            let want = if avx512 {
-                "16 lanes (AVX-512)"
-            } else if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
-                "8 lanes (AVX2 + FMA)"
-            } else {
-                "scalar"
-            };
-            assert_eq!(simd_name(), want);
-        }
+        // pulp's V4 is these five AVX-512 extensions on top of V3 (AVX2 + FMA).
+        let avx512 = is_x86_feature_detected!("avx512f")
+            && is_x86_feature_detected!("avx512bw")
+            && is_x86_feature_detected!("avx512cd")
+            && is_x86_feature_detected!("avx512dq")
+            && is_x86_feature_detected!("avx512vl");
+        let want = if avx512 {
+            "16 lanes (AVX-512)"
+        } else if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
+            "8 lanes (AVX2 + FMA)"
+        } else {
+            "scalar"
+        };
+        assert_eq!(simd_name(), want);
     }
 
     #[test]
