@@ -15,7 +15,10 @@
 #                 fresh: X6 as it is (30 / 120 / 84) on those 6,000 new persons (session 36),
 #                 X7's restart with only the persons changed; needs R/X6 as wide does.
 #                 Y1 measured 0.00-0.02 better than X6, Y2 0.01 more (trainer/README.md,
-#                 sessions 35-36)
+#                 sessions 35-36);
+#                 mirror: the fresh chain, then Y2 trained on pairs half of them flipped
+#                 left-right (`train --mirror-prob 0.5`, session 37), also read with
+#                 `eval --mirror-average` (sets named -27m: 54 crops)
 #   --work DIR    where D/ (datasets) and R/ (runs) go (default ./chain-work, git-ignored)
 #   --meshes DIR  the ICT FaceKit folder (default ../shared/meshes/ict-facekit)
 #   --until STAGE stop after this stage (default: the chain's last uniform-pose stage, X8 or WD0);
@@ -24,6 +27,7 @@
 #                 long:  F2 F2w F2y F2z TZ SZ SZ2 WD WD0 WDc
 #                 wide:  V1 V2 V3 V4
 #                 fresh: Y1 Y2
+#                 mirror: Y1 Y2 M1
 #   --smoke       every count / 400 and every stage 1 epoch: checks that the recipe runs (minutes)
 #   --threads N   training threads (default 2, as every recorded run)
 #
@@ -94,7 +98,8 @@ case "$CHAIN" in
   long) STAGES=(F2 F2w F2y F2z TZ SZ SZ2 WD WD0 WDc) LAST=WD0 ;;
   wide) STAGES=(V1 V2 V3 V4) LAST=V4 ;;
   fresh) STAGES=(Y1 Y2) LAST=Y2 ;;
-  *) echo "error: --chain '$CHAIN' is not short, long, wide or fresh" >&2; exit 2 ;;
+  mirror) STAGES=(Y1 Y2 M1) LAST=M1 ;;
+  *) echo "error: --chain '$CHAIN' is not short, long, wide, fresh or mirror" >&2; exit 2 ;;
 esac
 UNTIL="${UNTIL:-$LAST}"
 [[ " ${STAGES[*]} " == *" $UNTIL "* ]] || { echo "error: --until '$UNTIL' is not a stage: ${STAGES[*]}" >&2; exit 2; }
@@ -128,11 +133,13 @@ score() { # RUN SET DATASET [eval flags...]: skipped where the report is newer t
   printf '%s\t%s\t%s\n' "$run" "$set" "$row" >> "$R/summary.tsv"
 }
 
-evaluate() { # RUN: the test sets with one crop, and the uniform ones with 27
+MIRRORED=0 # set by a chain whose stages train on mirrored pairs: also read them mirrored
+evaluate() { # RUN: the test sets with one crop, and the uniform ones with 27 (and 54)
   local set
   for set in test-f test-biwi-f test-biwi2-f; do score "$1" "$set" "$set"; done
   for set in test-f dev-f test-g; do
     score "$1" "$set-27" "$set" --center-average 2.5 --roll-average 5
+    ((MIRRORED == 0)) || score "$1" "$set-27m" "$set" --center-average 2.5 --roll-average 5 --mirror-average
   done
 }
 
@@ -164,7 +171,7 @@ dataset dev-f 1500 1100..1130 3
 dataset test-g 3000 1200..1260 7
 # Training sets: 2,000 persons (3000-4999), up to three draws of 80,000 frames; 200 others at
 # Biwi-like poses.
-[[ "$CHAIN" == wide || "$CHAIN" == fresh ]] || dataset train-f 80000 3000..5000 20
+[[ " wide fresh mirror " == *" $CHAIN "* ]] || dataset train-f 80000 3000..5000 20
 F=(--data "$D/train-f") FF=(--data "$D/train-f" --data "$D/train-f21")
 F3=("${FF[@]}" --data "$D/train-f22")
 
@@ -220,6 +227,18 @@ chain_fresh() {
   local X=(--crop tilt --weight-decay 0)
   stage Y1 5 "${N[@]}" "${X[@]}" --init "$R/X6" --lr-start 0.002 --lr-end 0.00003
   stage Y2 5 "${N[@]}" "${X[@]}" --init "$R/Y1" --lr-start 0.002 --lr-end 0.00003
+}
+
+chain_mirror() {
+  # Y2's answers on a frame and on its mirror image have errors that correlate at only
+  # 0.61-0.68 (27 crops, session 37), but the mirrored ones are far worse (roll 2.9-3.1): the
+  # projector shadows fall on the side no training frame had them. M1 is Y2 trained on pairs
+  # flipped at random, so that both answers are good and their mean gains from the difference.
+  chain_fresh
+  local N; new_persons
+  MIRRORED=1
+  stage M1 5 "${N[@]}" --crop tilt --weight-decay 0 --init "$R/Y2" --mirror-prob 0.5 \
+    --lr-start 0.002 --lr-end 0.00003
 }
 
 chain_long() {

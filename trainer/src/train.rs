@@ -25,8 +25,8 @@ use burn::optim::momentum::MomentumConfig;
 use burn::optim::{AdamConfig, GradientsParams, SgdConfig};
 use burn::tensor::{Device, Tensor, TensorData};
 use indicatif::{ProgressBar, ProgressStyle};
-use rand::SeedableRng;
 use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -168,6 +168,14 @@ pub struct TrainConfig {
     pub angle_weights: Option<AngleWeights>,
     /// The optimiser; absent (every train.json written before it) is the paper's SGD.
     pub optimizer: Option<Optimizer>,
+    /// Share of training pairs flipped left-right, labels mirrored with them
+    /// ([`EulerDeg::mirrored`]), and validation on the mean of each frame's plain and mirrored
+    /// predictions (`eval --mirror-average`). A Kinect v1 frame's projector shadows fall on one
+    /// side, so a network that never saw them on the other reads mirrored frames badly; trained
+    /// on both, its two answers for a frame are errors far less alike than its answers on
+    /// other crops of it (trainer README, session 37). Absent (every train.json written before
+    /// it) is none.
+    pub mirror_prob: Option<f64>,
 }
 
 impl TrainConfig {
@@ -176,6 +184,12 @@ impl TrainConfig {
     pub fn loss_through_decode(&self) -> bool {
         self.loss_on.unwrap_or_default() == LossOn::Angles
             && self.model.pose_target() != PoseTarget::Euler
+    }
+
+    /// Whether validation (and so the best checkpoint) scores the mean of each frame's plain and
+    /// mirrored predictions: runs trained on mirrored pairs ([`TrainConfig::mirror_prob`]).
+    pub fn mirror_average(&self) -> bool {
+        self.mirror_prob.is_some_and(|p| p > 0.0)
     }
 
     /// Whether the loss is taken in a space other than the outputs' (a decode, angle weights, or
@@ -311,6 +325,11 @@ impl TrainConfig {
             && !(d.is_finite() && d > 0.0)
         {
             bail!("--huber must be a positive number of degrees (got {d})");
+        }
+        if let Some(p) = self.mirror_prob
+            && !(0.0..=1.0).contains(&p)
+        {
+            bail!("--mirror-prob must be a probability in [0, 1] (got {p})");
         }
         if let Some(w) = self.angle_weights {
             let v = [w.pitch, w.roll, w.yaw];
@@ -467,11 +486,44 @@ fn augmented(store: &CropStore, idx: &[usize], aug: &AugmentConfig, seed: u64) -
 }
 
 /// Training targets of frames `idx`: the pose as the crop sees it
-/// ([`CropStore::view_angles`]) in the loss space ([`TrainConfig::loss_target`]).
-fn target_rows(store: &CropStore, idx: &[usize], cfg: &TrainConfig) -> Vec<[f32; 3]> {
+/// ([`CropStore::view_angles`]), mirrored where `mirror` says ([`mirror_flags`]), in the loss
+/// space ([`TrainConfig::loss_target`]).
+fn target_rows(
+    store: &CropStore,
+    idx: &[usize],
+    mirror: &[bool],
+    cfg: &TrainConfig,
+) -> Vec<[f32; 3]> {
     idx.iter()
-        .map(|&i| cfg.loss_target(store.view_angles(i)))
+        .zip(mirror)
+        .map(|(&i, &m)| {
+            let v = store.view_angles(i);
+            cfg.loss_target(if m { crate::eval::unmirror(v) } else { v })
+        })
         .collect()
+}
+
+/// Which places of a batch are flipped left-right ([`TrainConfig::mirror_prob`]), drawn from
+/// the batch's seed. A Siamese pair is flipped as one, so its angle differences keep the
+/// sizes the pair sampler chose them for.
+fn mirror_flags(n: usize, prob: Option<f64>, seed: u64) -> Vec<bool> {
+    match prob {
+        Some(p) if p > 0.0 => {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x4D49_5252_4F52);
+            (0..n).map(|_| rng.random_bool(p)).collect()
+        }
+        _ => vec![false; n],
+    }
+}
+
+/// `inputs` (64x64 each) flipped left-right where `mirror` says.
+fn mirror_rows(mut inputs: Vec<f32>, mirror: &[bool]) -> Vec<f32> {
+    let px = INPUT_SIZE * INPUT_SIZE;
+    for (x, _) in inputs.chunks_exact_mut(px).zip(mirror).filter(|(_, m)| **m) {
+        let flipped = crate::preprocess::mirror_input(x, INPUT_SIZE);
+        x.copy_from_slice(&flipped);
+    }
+    inputs
 }
 
 /// What takes the training steps: burn's autodiff and optimiser, or the fast CPU engine.
@@ -507,10 +559,12 @@ impl Learner {
         mut check: impl FnMut(f64) -> Result<()>,
     ) -> Result<()> {
         let n = a.len();
-        let x1 = augmented(store, a, &cfg.augment, seed);
-        let x2 = p.map(|p| augmented(store, p, &cfg.augment, seed ^ 0xABCD_EF01));
-        let t1 = target_rows(store, a, cfg);
-        let t2 = p.map(|p| target_rows(store, p, cfg));
+        let flip = mirror_flags(n, cfg.mirror_prob, seed);
+        let x1 = mirror_rows(augmented(store, a, &cfg.augment, seed), &flip);
+        let x2 =
+            p.map(|p| mirror_rows(augmented(store, p, &cfg.augment, seed ^ 0xABCD_EF01), &flip));
+        let t1 = target_rows(store, a, &flip, cfg);
+        let t2 = p.map(|p| target_rows(store, p, &flip, cfg));
         let loss_scale = match cfg.loss_reduction {
             LossReduction::Sum => 1.0,
             LossReduction::Mean => 1.0 / n as f32,
@@ -563,22 +617,33 @@ impl Learner {
         }
     }
 
-    /// Validation predictions (degrees, the camera's axes) of frames `idx`.
+    /// Validation predictions (degrees, the camera's axes) of frames `idx`; with
+    /// `mirror_average`, each the mean of the plain and the mirrored one
+    /// ([`crate::eval::mirror_mean`]).
     fn predict(
         &self,
         cfg: &HeadPoseNetConfig,
         store: &CropStore,
         idx: &[usize],
+        mirror_average: bool,
     ) -> Result<Vec<[f64; 3]>> {
-        let view = match self {
-            Learner::Fast { t, .. } => {
-                crate::eval::predict_frames_fast(t.engine(), cfg, store, idx, false, None)
-            }
-            Learner::Burn { net, device, .. } => {
-                predict_frames(&net.valid(), cfg, store, idx, false, device, None)?
-            }
+        let view = |mirror: bool| -> Result<Vec<[f64; 3]>> {
+            Ok(match self {
+                Learner::Fast { t, .. } => {
+                    crate::eval::predict_frames_fast(t.engine(), cfg, store, idx, mirror, None)
+                }
+                Learner::Burn { net, device, .. } => {
+                    predict_frames(&net.valid(), cfg, store, idx, mirror, device, None)?
+                }
+            })
         };
-        Ok(store.to_camera(idx, view))
+        let mut pred = view(false)?;
+        if mirror_average {
+            for (p, m) in pred.iter_mut().zip(view(true)?) {
+                *p = crate::eval::mirror_mean(*p, m);
+            }
+        }
+        Ok(store.to_camera(idx, pred))
     }
 
     /// The weights as a burn network (for saving).
@@ -1019,7 +1084,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
         pb.finish_and_clear();
 
         // Validation on held-out identities, without augmentation.
-        let pred = learner.predict(&cfg.model, &store, &val_idx)?;
+        let pred = learner.predict(&cfg.model, &store, &val_idx, cfg.mirror_average())?;
         let m = mae(&pred, &store, &val_idx);
         let mean = (m[0] + m[1] + m[2]) / 3.0;
         let entry = EpochLog {
@@ -1175,5 +1240,106 @@ trait NextU64 {
 impl NextU64 for ChaCha8Rng {
     fn next_u64_compat(&mut self) -> u64 {
         rand::RngCore::next_u64(self)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::data::FrameMeta;
+
+    #[test]
+    fn mirror_flags_follow_the_probability_and_the_seed() {
+        assert!(mirror_flags(64, None, 1).iter().all(|m| !m));
+        assert!(mirror_flags(64, Some(0.0), 1).iter().all(|m| !m));
+        assert!(mirror_flags(64, Some(1.0), 1).iter().all(|&m| m));
+        let a = mirror_flags(10_000, Some(0.5), 7);
+        assert_eq!(
+            a,
+            mirror_flags(10_000, Some(0.5), 7),
+            "the same seed, the same flips"
+        );
+        assert_ne!(
+            a,
+            mirror_flags(10_000, Some(0.5), 8),
+            "another batch, other flips"
+        );
+        let share = a.iter().filter(|&&m| m).count() as f64 / a.len() as f64;
+        assert!((0.47..0.53).contains(&share), "{share}");
+        let quarter = mirror_flags(10_000, Some(0.25), 7);
+        let share = quarter.iter().filter(|&&m| m).count() as f64 / 1e4;
+        assert!((0.22..0.28).contains(&share), "{share}");
+    }
+
+    #[test]
+    fn a_flipped_input_gets_the_mirrored_label_and_the_others_stay() {
+        let px = INPUT_SIZE * INPUT_SIZE;
+        let angles = [[10.0, 40.0, -20.0], [-5.0, -60.0, 30.0], [25.0, 5.0, 45.0]];
+        let store = CropStore {
+            meta: angles
+                .iter()
+                .enumerate()
+                .map(|(k, a)| FrameMeta {
+                    dataset: 0,
+                    id: k as u64,
+                    identity: k as u32,
+                    angles: *a,
+                    center_offset_mm: 0.0,
+                    ray: [0.0, 0.0],
+                })
+                .collect(),
+            ..CropStore::default()
+        };
+        let idx = [0, 1, 2];
+        let flip = [true, false, true];
+        let cfg = TrainConfig::new();
+        let t = target_rows(&store, &idx, &flip, &cfg);
+        for (k, row) in t.iter().enumerate() {
+            let a = store.view_angles(k);
+            let want = if flip[k] { [a[0], -a[1], -a[2]] } else { a };
+            assert_eq!(*row, cfg.loss_target(want), "frame {k}");
+        }
+        // Inputs: a left-right gradient per row, so a flip is visible everywhere.
+        let x: Vec<f32> = (0..3 * px)
+            .map(|i| ((i % INPUT_SIZE) as f32) + 100.0 * (i / px) as f32)
+            .collect();
+        let y = mirror_rows(x.clone(), &flip);
+        for k in 0..3 {
+            let (xk, yk) = (&x[k * px..(k + 1) * px], &y[k * px..(k + 1) * px]);
+            if flip[k] {
+                assert_eq!(
+                    yk,
+                    crate::preprocess::mirror_input(xk, INPUT_SIZE).as_slice()
+                );
+                assert_ne!(yk, xk);
+            } else {
+                assert_eq!(yk, xk);
+            }
+        }
+        assert_eq!(
+            mirror_rows(y, &flip),
+            x,
+            "flipping twice gives the inputs back"
+        );
+    }
+
+    #[test]
+    fn mirror_prob_must_be_a_probability() {
+        for p in [-0.1, 1.5, f64::NAN] {
+            let e = TrainConfig::new().with_mirror_prob(Some(p)).validate();
+            assert!(e.unwrap_err().to_string().contains("--mirror-prob"), "{p}");
+        }
+        assert!(
+            TrainConfig::new()
+                .with_mirror_prob(Some(0.5))
+                .validate()
+                .is_ok()
+        );
+        assert!(!TrainConfig::new().mirror_average());
+        assert!(
+            TrainConfig::new()
+                .with_mirror_prob(Some(0.5))
+                .mirror_average()
+        );
     }
 }

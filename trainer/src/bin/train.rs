@@ -108,6 +108,11 @@ struct Args {
     /// under a goal to roll (fast CPU engine only).
     #[arg(long, value_name = "P,R,Y")]
     angle_weights: Option<String>,
+    /// Flip this share of the training pairs left-right, their labels mirrored (pitch, -yaw,
+    /// -roll), and validate on the mean of each frame's plain and mirrored answers: trains the
+    /// network for `eval --mirror-average` (not in the paper; used with --no-augment too).
+    #[arg(long, value_name = "P")]
+    mirror_prob: Option<f64>,
     #[arg(long, default_value_t = 42)]
     seed: u64,
     /// Use at most N frames of each dataset folder (evenly spaced).
@@ -277,6 +282,7 @@ fn run(a: Args) -> Result<()> {
         .with_loss_on((a.loss_on != LossOn::Outputs).then_some(a.loss_on))
         .with_huber_deg(a.huber)
         .with_angle_weights(angle_weights)
+        .with_mirror_prob(a.mirror_prob)
         .with_momentum(a.momentum)
         // The default stays absent in train.json, as --loss-on's.
         .with_optimizer((a.optimizer != Optimizer::Sgd).then_some(a.optimizer));
