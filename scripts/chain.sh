@@ -16,9 +16,10 @@
 #                 X7's restart with only the persons changed; needs R/X6 as wide does.
 #                 Y1 measured 0.00-0.02 better than X6, Y2 0.01 more (trainer/README.md,
 #                 sessions 35-36);
-#                 mirror: the fresh chain, then Y2 trained on pairs half of them flipped
-#                 left-right (`train --mirror-prob 0.5`, session 37), also read with
-#                 `eval --mirror-average` (sets named -27m: 54 crops)
+#                 mirror: the fresh chain, then K1: Y2 trained on every pair flipped
+#                 left-right (`train --mirror-prob 1`, session 37), a network of the other
+#                 projector side, also read as an ensemble with Y2 (sets named -27+Y2:
+#                 `eval --ensemble R/Y2`, 27 crops each)
 #   --work DIR    where D/ (datasets) and R/ (runs) go (default ./chain-work, git-ignored)
 #   --meshes DIR  the ICT FaceKit folder (default ../shared/meshes/ict-facekit)
 #   --until STAGE stop after this stage (default: the chain's last uniform-pose stage, X8 or WD0);
@@ -27,7 +28,7 @@
 #                 long:  F2 F2w F2y F2z TZ SZ SZ2 WD WD0 WDc
 #                 wide:  V1 V2 V3 V4
 #                 fresh: Y1 Y2
-#                 mirror: Y1 Y2 M1
+#                 mirror: Y1 Y2 K1
 #   --smoke       every count / 400 and every stage 1 epoch: checks that the recipe runs (minutes)
 #   --threads N   training threads (default 2, as every recorded run)
 #
@@ -98,7 +99,7 @@ case "$CHAIN" in
   long) STAGES=(F2 F2w F2y F2z TZ SZ SZ2 WD WD0 WDc) LAST=WD0 ;;
   wide) STAGES=(V1 V2 V3 V4) LAST=V4 ;;
   fresh) STAGES=(Y1 Y2) LAST=Y2 ;;
-  mirror) STAGES=(Y1 Y2 M1) LAST=M1 ;;
+  mirror) STAGES=(Y1 Y2 K1) LAST=K1 ;;
   *) echo "error: --chain '$CHAIN' is not short, long, wide, fresh or mirror" >&2; exit 2 ;;
 esac
 UNTIL="${UNTIL:-$LAST}"
@@ -133,13 +134,14 @@ score() { # RUN SET DATASET [eval flags...]: skipped where the report is newer t
   printf '%s\t%s\t%s\n' "$run" "$set" "$row" >> "$R/summary.tsv"
 }
 
-MIRRORED=0 # set by a chain whose stages train on mirrored pairs: also read them mirrored
-evaluate() { # RUN: the test sets with one crop, and the uniform ones with 27 (and 54)
+PARTNER="" # set by a chain whose stage joins an earlier run: also read as the two's ensemble
+evaluate() { # RUN: the test sets with one crop, and the uniform ones with 27
   local set
   for set in test-f test-biwi-f test-biwi2-f; do score "$1" "$set" "$set"; done
   for set in test-f dev-f test-g; do
     score "$1" "$set-27" "$set" --center-average 2.5 --roll-average 5
-    ((MIRRORED == 0)) || score "$1" "$set-27m" "$set" --center-average 2.5 --roll-average 5 --mirror-average
+    [[ -z "$PARTNER" ]] || score "$1" "$set-27+$PARTNER" "$set" --center-average 2.5 \
+      --roll-average 5 --ensemble "$R/$PARTNER"
   done
 }
 
@@ -232,12 +234,14 @@ chain_fresh() {
 chain_mirror() {
   # Y2's answers on a frame and on its mirror image have errors that correlate at only
   # 0.61-0.68 (27 crops, session 37), but the mirrored ones are far worse (roll 2.9-3.1): the
-  # projector shadows fall on the side no training frame had them. M1 is Y2 trained on pairs
-  # flipped at random, so that both answers are good and their mean gains from the difference.
+  # projector shadows fall on the side no training frame had them. Trained on both sides at
+  # once (--mirror-prob 0.5) the 30-filter network lost more roll than the mean of its two
+  # answers gained (2 epochs, trainer README); K1 learns the other side alone, from Y2, and
+  # joins Y2 as an ensemble.
   chain_fresh
   local N; new_persons
-  MIRRORED=1
-  stage M1 5 "${N[@]}" --crop tilt --weight-decay 0 --init "$R/Y2" --mirror-prob 0.5 \
+  PARTNER=Y2
+  stage K1 5 "${N[@]}" --crop tilt --weight-decay 0 --init "$R/Y2" --mirror-prob 1 \
     --lr-start 0.002 --lr-end 0.00003
 }
 

@@ -183,6 +183,32 @@ fn gen_train_eval_predict() {
         mirrored["yaw"], pred["yaw"],
         "mirror averaging changed nothing"
     );
+    // An ensemble of the network with itself is the network: a mean, not a sum.
+    let mut twice_args = vec!["--model", s(&run), "--depth", s(&depth), "--center", &c];
+    twice_args.extend(["--overlay", s(&overlay), "--json", "--ensemble", s(&run)]);
+    let out = ok("predict", &twice_args);
+    let twice: serde_json::Value =
+        serde_json::from_str(out.trim()).unwrap_or_else(|e| panic!("{e}: {out}"));
+    assert_eq!(twice["ensemble"][0], s(&run), "{twice}");
+    for k in ["pitch", "yaw", "roll"] {
+        let (a, b) = (twice[k].as_f64().unwrap(), pred[k].as_f64().unwrap());
+        assert!((a - b).abs() < 1e-4, "{k}: {a} against {b} alone");
+    }
+    let missing = tmp.path().join("no-such-run");
+    let e = fails(
+        "predict",
+        &[
+            "--model",
+            s(&run),
+            "--depth",
+            s(&depth),
+            "--center",
+            &c,
+            "--ensemble",
+            s(&missing),
+        ],
+    );
+    assert!(e.contains("--ensemble"), "{e}");
 
     // Bad input: clear errors, no panics.
     fails(

@@ -31,9 +31,35 @@ pub struct Trained {
     /// Average every prediction with the mirrored one of the mirrored input
     /// ([`preprocess::mirror_input`]): test-time augmentation at twice the cost.
     pub mirror_average: bool,
+    /// Further networks (`eval --ensemble`), each read as this one is (crops, mirror average),
+    /// the prediction the mean of all of theirs and this one's. They must crop as this one does.
+    pub ensemble: Vec<Trained>,
 }
 
 impl Trained {
+    /// This network and its [`Trained::ensemble`].
+    pub fn members(&self) -> impl Iterator<Item = &Trained> {
+        std::iter::once(self).chain(&self.ensemble)
+    }
+
+    /// Add `other` to the ensemble, checking it crops its input as this network does.
+    pub fn join(&mut self, other: Trained, what: &str) -> Result<()> {
+        if other.config.crop_geometry() != self.config.crop_geometry()
+            || other.config.input_size != self.config.input_size
+        {
+            bail!(
+                "{what} crops its input otherwise ({:?}, {} px) than the model it joins ({:?}, \
+                 {} px): an ensemble reads one set of crops",
+                other.config.crop_geometry(),
+                other.config.input_size,
+                self.config.crop_geometry(),
+                self.config.input_size
+            );
+        }
+        self.ensemble.push(other);
+        Ok(())
+    }
+
     /// The engine that [`Trained::predict`] and [`evaluate`] use.
     pub fn engine(&self) -> Engine {
         if self.fast.is_some() {
@@ -47,6 +73,23 @@ impl Trained {
     /// 64x64 inputs, averaged with those of the mirrored inputs where
     /// [`Trained::mirror_average`] is set (either target mirrors as the angles do).
     pub fn predict(&self, inputs: Vec<f32>, n: usize) -> Result<Vec<[f32; 3]>> {
+        if self.ensemble.is_empty() {
+            return self.predict_one(inputs, n);
+        }
+        let k = 1.0 / (1 + self.ensemble.len()) as f32;
+        let mut sum = vec![[0.0f32; 3]; n];
+        for m in self.members() {
+            for (s, y) in sum.iter_mut().zip(m.predict_one(inputs.clone(), n)?) {
+                for j in 0..3 {
+                    s[j] += k * y[j];
+                }
+            }
+        }
+        Ok(sum)
+    }
+
+    /// [`Trained::predict`] of this network alone (its mirror average included).
+    fn predict_one(&self, inputs: Vec<f32>, n: usize) -> Result<Vec<[f32; 3]>> {
         if !self.mirror_average {
             return self.predict_plain(inputs, n);
         }
@@ -64,7 +107,25 @@ impl Trained {
             .collect())
     }
 
+    /// Outputs for `inputs` as given: a network of the other projector side
+    /// ([`HeadPoseNetConfig::reads_mirrored`]) reads them flipped, its outputs mirrored back.
     fn predict_plain(&self, inputs: Vec<f32>, n: usize) -> Result<Vec<[f32; 3]>> {
+        if !self.config.reads_mirrored() {
+            return self.forward(inputs, n);
+        }
+        let size = self.config.input_size;
+        let flipped: Vec<f32> = inputs
+            .chunks_exact(size * size)
+            .flat_map(|x| preprocess::mirror_input(x, size))
+            .collect();
+        Ok(self
+            .forward(flipped, n)?
+            .into_iter()
+            .map(|y| unmirror(y.map(f64::from)).map(|v| v as f32))
+            .collect())
+    }
+
+    fn forward(&self, inputs: Vec<f32>, n: usize) -> Result<Vec<[f32; 3]>> {
         if let Some(f) = &self.fast {
             return Ok(f.forward_batch(&inputs));
         }
@@ -212,6 +273,7 @@ fn assemble(
         device,
         fast,
         mirror_average: false,
+        ensemble: Vec::new(),
     })
 }
 
@@ -514,6 +576,10 @@ pub struct Report {
     /// before it: no turn.
     #[serde(default)]
     pub crop_rolls_deg: Vec<f64>,
+    /// The further networks averaged with `model` (`--ensemble`). Empty in reports written
+    /// before it: the model alone.
+    #[serde(default)]
+    pub ensemble: Vec<PathBuf>,
 }
 
 /// Evaluate a trained network on every frame of `stores[0]`. Further stores hold the same
@@ -541,7 +607,8 @@ pub fn evaluate(
         }
     }
     let idx: Vec<usize> = (0..store.len()).collect();
-    let passes = if t.mirror_average { 2 } else { 1 } * stores.len();
+    let members: Vec<&Trained> = t.members().collect();
+    let passes = if t.mirror_average { 2 } else { 1 } * stores.len() * members.len();
     let pb = if show_progress {
         indicatif::ProgressBar::new((passes * idx.len()) as u64)
     } else {
@@ -549,28 +616,33 @@ pub fn evaluate(
     };
     let t0 = std::time::Instant::now();
     let mut pred = vec![[0.0f64; 3]; idx.len()];
+    let share = 1.0 / (stores.len() * members.len()) as f64;
     for s in stores {
-        let predict = |mirror: bool| match &t.fast {
-            Some(f) => Ok(predict_frames_fast(
-                f,
-                &t.config,
-                s,
-                &idx,
-                mirror,
-                Some(&pb),
-            )),
-            None => train::predict_frames(&t.net, &t.config, s, &idx, mirror, &t.device, Some(&pb)),
-        };
-        let mut view = predict(false)?;
-        if t.mirror_average {
-            // In the view frame, whose mirror is the crop's.
-            for (p, m) in view.iter_mut().zip(predict(true)?) {
-                *p = mirror_mean(*p, m);
+        for m in &members {
+            let predict = |mirror: bool| match &m.fast {
+                Some(f) => Ok(predict_frames_fast(
+                    f,
+                    &m.config,
+                    s,
+                    &idx,
+                    mirror,
+                    Some(&pb),
+                )),
+                None => {
+                    train::predict_frames(&m.net, &m.config, s, &idx, mirror, &m.device, Some(&pb))
+                }
+            };
+            let mut view = predict(false)?;
+            if t.mirror_average {
+                // In the view frame, whose mirror is the crop's.
+                for (p, q) in view.iter_mut().zip(predict(true)?) {
+                    *p = mirror_mean(*p, q);
+                }
             }
-        }
-        for (p, c) in pred.iter_mut().zip(s.to_camera(&idx, view)) {
-            for k in 0..3 {
-                p[k] += c[k] / stores.len() as f64;
+            for (p, c) in pred.iter_mut().zip(s.to_camera(&idx, view)) {
+                for k in 0..3 {
+                    p[k] += c[k] * share;
+                }
             }
         }
     }
@@ -602,6 +674,7 @@ pub fn evaluate(
             head_axes: Some(HeadAxes::of(&pred, &truth)),
             crop_offsets_mm: stores.iter().map(|s| s.center_offset_mm).collect(),
             crop_rolls_deg: stores.iter().map(|s| s.roll_deg).collect(),
+            ensemble: Vec::new(),
         },
         pred,
     ))
@@ -622,7 +695,8 @@ pub fn predict_frames_fast(
         let part: Vec<[f64; 3]> = chunk
             .par_iter()
             .map_init(crate::infer::Scratch::default, |scr, &i| {
-                cfg.decode(f.forward(&store.input_view(i, mirror), scr))
+                let flip = mirror != cfg.reads_mirrored();
+                cfg.answer_for_input(f.forward(&store.input_view(i, flip), scr))
             })
             .collect();
         out.extend(part);
@@ -842,5 +916,69 @@ mod tests {
         assert_eq!((b[2].lo_deg, b[2].hi_deg), (60.0, 180.0));
         // Empty bands are left out.
         assert_eq!(yaw_bands(&pred[..2], &truth[..2]).len(), 1);
+    }
+
+    #[test]
+    fn a_mirror_side_network_answers_for_the_frame_as_given() {
+        // The same weights, once marked as reading mirrored frames: its answer for x is the
+        // plain network's answer for x flipped, mapped back. Their ensemble is the mean.
+        let size = 64 * 64;
+        let x: Vec<f32> = (0..3 * size)
+            .map(|i| (((i % 64) * 7 + (i / 64) * 3) % 53) as f32 / 26.0 - 1.0)
+            .collect();
+        let flipped: Vec<f32> = x
+            .chunks_exact(size)
+            .flat_map(|r| preprocess::mirror_input(r, 64))
+            .collect();
+        for engine in [Engine::Fast, Engine::Burn] {
+            let plain = load_pretrained(BackendKind::Flex, engine).unwrap();
+            let mut side = load_pretrained(BackendKind::Flex, engine).unwrap();
+            side.config.mirrored = Some(true);
+            let want: Vec<[f32; 3]> = plain
+                .predict(flipped.clone(), 3)
+                .unwrap()
+                .into_iter()
+                .map(|y| unmirror(y.map(f64::from)).map(|v| v as f32))
+                .collect();
+            let got = side.predict(x.clone(), 3).unwrap();
+            assert_eq!(got, want, "{engine:?}");
+            let on_x = plain.predict(x.clone(), 3).unwrap();
+            assert_ne!(
+                got, on_x,
+                "the input is not symmetric: the sides must differ"
+            );
+            let mut both = load_pretrained(BackendKind::Flex, engine).unwrap();
+            both.join(side, "the mirror side").unwrap();
+            for ((m, a), b) in both
+                .predict(x.clone(), 3)
+                .unwrap()
+                .iter()
+                .zip(&on_x)
+                .zip(&got)
+            {
+                for k in 0..3 {
+                    assert!(
+                        (m[k] - 0.5 * (a[k] + b[k])).abs() < 1e-6,
+                        "{m:?} {a:?} {b:?}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn an_ensemble_refuses_a_network_that_crops_otherwise() {
+        let mut a = load_pretrained(BackendKind::Flex, Engine::Fast).unwrap();
+        let mut b = load_pretrained(BackendKind::Flex, Engine::Fast).unwrap();
+        b.config.crop = Some(match a.config.crop_geometry() {
+            preprocess::CropGeometry::Planar => preprocess::CropGeometry::Tilt,
+            preprocess::CropGeometry::Tilt => preprocess::CropGeometry::Planar,
+        });
+        let e = a.join(b, "run B").unwrap_err().to_string();
+        assert!(
+            e.contains("run B") && e.contains("crops its input otherwise"),
+            "{e}"
+        );
+        assert!(a.ensemble.is_empty());
     }
 }

@@ -74,9 +74,20 @@ pub struct HeadPoseNetConfig {
     /// Which camera the input is cropped in and the pose is relative to; absent (every
     /// model.json written before it existed) is [`CropGeometry::Planar`], the paper's.
     pub crop: Option<CropGeometry>,
+    /// Trained on mirrored frames only (`train --mirror-prob 1`): a network of the other
+    /// projector side, to which every reader of it ([`crate::train::predict_frames`],
+    /// [`crate::eval::Trained::predict`]) gives the input flipped left-right, mapping its answer
+    /// back, so it answers for the frame as given. Absent (every model.json written before it
+    /// existed) is false.
+    pub mirrored: Option<bool>,
 }
 
 impl HeadPoseNetConfig {
+    /// Whether the network reads its frames mirrored ([`HeadPoseNetConfig::mirrored`]).
+    pub fn reads_mirrored(&self) -> bool {
+        self.mirrored.unwrap_or(false)
+    }
+
     /// Spatial sizes after each layer: conv1, pool1, conv2, pool2, conv3, pool3, conv4, conv5.
     pub fn sizes(&self) -> [usize; 8] {
         let c1 = self.input_size - 4;
@@ -117,6 +128,18 @@ impl HeadPoseNetConfig {
     /// of [`HeadPoseNetConfig::encode`]).
     pub fn decode(&self, y: [f32; 3]) -> [f64; 3] {
         self.decode_f64(y.map(f64::from))
+    }
+
+    /// The pose (as [`HeadPoseNetConfig::decode`]) of the input the network was given, from its
+    /// outputs for it: a network that reads mirrored frames ([`HeadPoseNetConfig::mirrored`])
+    /// was given that input flipped, so its answer is mirrored back.
+    pub fn answer_for_input(&self, y: [f32; 3]) -> [f64; 3] {
+        let a = self.decode(y);
+        if self.reads_mirrored() {
+            EulerDeg::new(a[0], a[1], a[2]).mirrored().as_array()
+        } else {
+            a
+        }
     }
 
     /// [`HeadPoseNetConfig::decode`] of outputs held in f64 (the Jacobian's differences).

@@ -187,9 +187,10 @@ impl TrainConfig {
     }
 
     /// Whether validation (and so the best checkpoint) scores the mean of each frame's plain and
-    /// mirrored predictions: runs trained on mirrored pairs ([`TrainConfig::mirror_prob`]).
+    /// mirrored predictions: runs trained on both sides ([`TrainConfig::mirror_prob`] in
+    /// (0, 1); at 1 the network reads only mirrored frames, [`HeadPoseNetConfig::mirrored`]).
     pub fn mirror_average(&self) -> bool {
-        self.mirror_prob.is_some_and(|p| p > 0.0)
+        self.mirror_prob.is_some_and(|p| p > 0.0 && p < 1.0)
     }
 
     /// Whether the loss is taken in a space other than the outputs' (a decode, angle weights, or
@@ -330,6 +331,12 @@ impl TrainConfig {
             && !(0.0..=1.0).contains(&p)
         {
             bail!("--mirror-prob must be a probability in [0, 1] (got {p})");
+        }
+        if self.model.reads_mirrored() != (self.mirror_prob == Some(1.0)) {
+            bail!(
+                "a network reads mirrored frames (model.mirrored) exactly when every training \
+                 pair is mirrored (--mirror-prob 1)"
+            );
         }
         if let Some(w) = self.angle_weights {
             let v = [w.pitch, w.roll, w.yaw];
@@ -734,7 +741,8 @@ impl Learner {
 }
 
 /// Predicted angles (degrees: pitch, yaw, roll) of frames `idx` without augmentation, of the
-/// mirrored inputs where `mirror` is set (the angles as predicted, in the crops' view frames
+/// mirrored inputs where `mirror` is set (whatever side the network reads,
+/// [`HeadPoseNetConfig::reads_mirrored`]) (the angles as predicted, in the crops' view frames
 /// and not mapped back: [`CropStore::to_camera`] does that).
 pub fn predict_frames(
     net: &HeadPoseNet,
@@ -746,10 +754,12 @@ pub fn predict_frames(
     progress: Option<&ProgressBar>,
 ) -> Result<Vec<[f64; 3]>> {
     let mut out = Vec::with_capacity(idx.len());
+    // A network of the other projector side reads every input flipped.
+    let flip = mirror != cfg.reads_mirrored();
     for chunk in idx.chunks(128) {
         let inputs: Vec<f32> = chunk
             .par_iter()
-            .flat_map_iter(|&i| store.input_view(i, mirror))
+            .flat_map_iter(|&i| store.input_view(i, flip))
             .collect();
         let x = batch_tensor(inputs, chunk.len(), device);
         let y = net.forward(x).into_data();
@@ -757,7 +767,7 @@ pub fn predict_frames(
             .try_to_vec::<f32>()
             .map_err(|e| anyhow::anyhow!("reading predictions: {e:?}"))?;
         for r in y.chunks_exact(3) {
-            out.push(cfg.decode([r[0], r[1], r[2]]));
+            out.push(cfg.answer_for_input([r[0], r[1], r[2]]));
         }
         if let Some(pb) = progress {
             pb.inc(chunk.len() as u64);
@@ -1341,5 +1351,13 @@ mod tests {
                 .with_mirror_prob(Some(0.5))
                 .mirror_average()
         );
+        // Every pair mirrored makes a network of the other side, which the model says.
+        let side = HeadPoseNetConfig::new().with_mirrored(Some(true));
+        let all = TrainConfig::new().with_mirror_prob(Some(1.0));
+        assert!(!all.mirror_average());
+        assert!(all.validate().unwrap_err().to_string().contains("mirrored"));
+        assert!(all.clone().with_model(side.clone()).validate().is_ok());
+        let e = TrainConfig::new().with_model(side).validate().unwrap_err();
+        assert!(e.to_string().contains("--mirror-prob 1"), "{e}");
     }
 }

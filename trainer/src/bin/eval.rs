@@ -47,6 +47,12 @@ struct Args {
     /// augmentation: twice the cost, not in the paper).
     #[arg(long)]
     mirror_average: bool,
+    /// Average the predictions of this further run with --model's (repeat for several; each
+    /// read with the same crops and mirror average; not in the paper). A run trained with
+    /// `train --mirror-prob 1` reads every frame mirrored, so it joins a plain network as a
+    /// second opinion whose errors differ (trainer README, session 37).
+    #[arg(long, value_name = "RUN")]
+    ensemble: Vec<PathBuf>,
     /// Average the predictions of nine crops whose centres lie on a 3 x 3 grid MM apart in the
     /// camera's x and y around the head centre (test-time augmentation: nine times the cost,
     /// not in the paper). 2.5 mm, half an input pixel, is what was measured.
@@ -79,6 +85,11 @@ struct Args {
 fn run(a: Args) -> Result<()> {
     let mut trained = load_model(a.model.as_deref(), a.backend, default_engine(a.backend))?;
     trained.mirror_average = a.mirror_average;
+    for run in &a.ensemble {
+        let other = load_model(Some(run), a.backend, default_engine(a.backend))
+            .with_context(|| format!("--ensemble {}", run.display()))?;
+        trained.join(other, &format!("--ensemble {}", run.display()))?;
+    }
     if !a.quiet {
         eprintln!("backend: {}", a.backend.describe(&trained.device));
         if a.model.is_none() {
@@ -144,6 +155,7 @@ fn run(a: Args) -> Result<()> {
         .model
         .clone()
         .unwrap_or_else(|| pretrained::REPORT_ID.into());
+    report.ensemble = a.ensemble.clone();
     let truth: Vec<[f64; 3]> = store
         .meta
         .iter()
@@ -225,6 +237,18 @@ fn run(a: Args) -> Result<()> {
         100.0 * m.share_under_10,
         100.0 * m.share_under_15
     );
+    if !report.ensemble.is_empty() {
+        println!(
+            "the mean of {} networks: the model and {}",
+            1 + report.ensemble.len(),
+            report
+                .ensemble
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
     if report.crop_offsets_mm != [[0.0; 3]] {
         println!(
             "crops centred at {} offset(s) from the labelled head centre (mm, camera axes): {}",

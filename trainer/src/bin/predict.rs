@@ -62,6 +62,10 @@ struct Args {
     /// augmentation: twice the cost, not in the paper).
     #[arg(long)]
     mirror_average: bool,
+    /// Average with the prediction of this further run (repeat for several; see
+    /// `eval --ensemble`; not in the paper).
+    #[arg(long, value_name = "RUN")]
+    ensemble: Vec<PathBuf>,
     /// Average the predictions of nine crops whose centres lie on a 3 x 3 grid MM apart in the
     /// camera's x and y around the head centre (test-time augmentation: nine times the cost,
     /// not in the paper; see `eval --center-average`).
@@ -242,6 +246,11 @@ fn run(a: Args) -> Result<()> {
     let engine = a.engine.unwrap_or(default_engine(a.backend));
     let mut trained = load_model(a.model.as_deref(), a.backend, engine)?;
     trained.mirror_average = a.mirror_average;
+    for run in &a.ensemble {
+        let what = format!("--ensemble {}", run.display());
+        let other = load_model(Some(run), a.backend, engine).context(what.clone())?;
+        trained.join(other, &what)?;
+    }
     // A Biwi frame (frame_XXXXX_depth.bin): camera from the depth.cal beside it, ground truth
     // from its pose.txt / pose.bin, which also gives the head centre when none is passed (moved
     // from Biwi's centre to our head-frame origin, as the Biwi loader's labels are).
@@ -329,6 +338,7 @@ fn run(a: Args) -> Result<()> {
                 "center_mm": center.to_array(), "center_px": [uv.x, uv.y],
                 "overlay": overlay, "inference_ms": ms, "engine": engine.name(),
                 "mirror_average": trained.mirror_average,
+                "ensemble": a.ensemble,
                 "crop_offsets_mm": offsets,
                 "crop_rolls_deg": rolls,
                 "backend": a.backend.describe(&trained.device),

@@ -110,7 +110,9 @@ struct Args {
     angle_weights: Option<String>,
     /// Flip this share of the training pairs left-right, their labels mirrored (pitch, -yaw,
     /// -roll), and validate on the mean of each frame's plain and mirrored answers: trains the
-    /// network for `eval --mirror-average` (not in the paper; used with --no-augment too).
+    /// network for `eval --mirror-average` (not in the paper; used with --no-augment too). At 1
+    /// the network learns the other projector side only: eval and predict give it every frame
+    /// mirrored, and `eval --ensemble` averages it with a plain one.
     #[arg(long, value_name = "P")]
     mirror_prob: Option<f64>,
     #[arg(long, default_value_t = 42)]
@@ -255,6 +257,9 @@ fn run(a: Args) -> Result<()> {
     if let Some(c) = a.crop {
         model.crop = Some(c);
     }
+    // What side the network reads follows this run's pairs, not the side of the run it starts
+    // from; absent when plain, as in every model.json written before it.
+    model.mirrored = (a.mirror_prob == Some(1.0)).then_some(true);
     let angle_weights = match &a.angle_weights {
         None => None,
         Some(s) => {
