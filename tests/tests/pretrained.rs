@@ -79,3 +79,53 @@ fn the_built_in_model_reads_the_real_biwi_fixtures() {
         assert!(overlay.is_file(), "no overlay for frame {n}");
     }
 }
+
+#[test]
+fn the_shipped_pair_reads_the_embedded_head() {
+    // trainer/pair: Y2 and K1, the network of the other projector side (model.mirrored), read
+    // as one ensemble. Measured on 200 frames of the embedded head: Y2 3.74 / 3.37 / 4.52, K1
+    // 3.75 / 3.21 / 4.57, the pair 3.67 / 3.17 / 4.51. K1 answers for the frame as given only if
+    // its input is flipped and its answer mirrored back: either step alone turns the signs of
+    // yaw and roll, tens of degrees off at these poses.
+    let pair = Path::new(env!("CARGO_MANIFEST_DIR")).join("../trainer/pair");
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("heads");
+    let gen_args = ["--count", "24", "--out", s(&data), "--seed", "9", "-q"];
+    ok(
+        "gen",
+        &[&gen_args[..], &["--identities", "1000..1008"]].concat(),
+    );
+    let read = |name: &str, extra: &[&str]| -> serde_json::Value {
+        let out = tmp.path().join(name);
+        let args = ["--data", s(&data), "--out", s(&out), "--quiet"];
+        let table = ok("eval", &[&args[..], extra].concat());
+        assert!(table.contains("this model"), "{table}");
+        serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap()
+    };
+    let (y2, k1) = (pair.join("Y2"), pair.join("K1"));
+    let alone = read("k1", &["--model", s(&k1)]);
+    let m = mae(&alone);
+    assert!(m.iter().all(|&e| e < 8.0), "K1 alone: MAE {m:?}");
+    let both = read("pair", &["--model", s(&y2), "--ensemble", s(&k1)]);
+    let m = mae(&both);
+    assert!(m.iter().all(|&e| e < 8.0), "the pair: MAE {m:?}");
+    assert_eq!(both["ensemble"][0], s(&k1), "{both}");
+    // A member that crops otherwise cannot join: the built-in network crops as the pair does,
+    // so this checks the other failure, a member that is not there.
+    let missing = tmp.path().join("no-such-run");
+    let err = fails(
+        "eval",
+        &[
+            "--model",
+            s(&y2),
+            "--ensemble",
+            s(&missing),
+            "--data",
+            s(&data),
+        ],
+    );
+    assert!(
+        err.contains("--ensemble") && err.contains("no-such-run"),
+        "{err}"
+    );
+}
