@@ -150,22 +150,22 @@ fn gen_train_eval_predict() {
     let depth = ds.depth_path(l);
     let c = format!("{},{},{}", l.center_mm[0], l.center_mm[1], l.center_mm[2]);
     let overlay = tmp.path().join("overlay.png");
-    let out = ok(
-        "predict",
-        &[
-            "--model",
-            s(&run),
-            "--depth",
-            s(&depth),
-            "--center",
-            &c,
-            "--overlay",
-            s(&overlay),
-            "--json",
-        ],
-    );
-    let pred: serde_json::Value =
-        serde_json::from_str(out.trim()).unwrap_or_else(|e| panic!("{e}: {out}"));
+    // predict on that frame with the run, its overlay, JSON out, and `extra` flags.
+    let frame_args = |extra: &[&'static str]| -> Vec<String> {
+        let mut v: Vec<String> = ["--model", s(&run), "--depth", s(&depth), "--center", &c]
+            .iter()
+            .map(|a| a.to_string())
+            .collect();
+        v.extend(["--overlay", s(&overlay), "--json"].map(String::from));
+        v.extend(extra.iter().map(|a| a.to_string()));
+        v
+    };
+    let predict_json = |args: Vec<String>| -> serde_json::Value {
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        let out = ok("predict", &args);
+        serde_json::from_str(out.trim()).unwrap_or_else(|e| panic!("{e}: {out}"))
+    };
+    let pred = predict_json(frame_args(&[]));
     for k in ["pitch", "yaw", "roll"] {
         let v = pred[k]
             .as_f64()
@@ -173,41 +173,26 @@ fn gen_train_eval_predict() {
         assert!(v.abs() <= 180.0);
     }
     assert!(overlay.is_file());
-    let mut mirrored_args = vec!["--model", s(&run), "--depth", s(&depth), "--center", &c];
-    mirrored_args.extend(["--overlay", s(&overlay), "--json", "--mirror-average"]);
-    let out = ok("predict", &mirrored_args);
-    let mirrored: serde_json::Value =
-        serde_json::from_str(out.trim()).unwrap_or_else(|e| panic!("{e}: {out}"));
+    let mirrored = predict_json(frame_args(&["--mirror-average"]));
     assert_eq!(mirrored["mirror_average"], true, "{mirrored}");
     assert_ne!(
         mirrored["yaw"], pred["yaw"],
         "mirror averaging changed nothing"
     );
     // An ensemble of the network with itself is the network: a mean, not a sum.
-    let mut twice_args = vec!["--model", s(&run), "--depth", s(&depth), "--center", &c];
-    twice_args.extend(["--overlay", s(&overlay), "--json", "--ensemble", s(&run)]);
-    let out = ok("predict", &twice_args);
-    let twice: serde_json::Value =
-        serde_json::from_str(out.trim()).unwrap_or_else(|e| panic!("{e}: {out}"));
+    let mut twice_args = frame_args(&["--ensemble"]);
+    twice_args.push(s(&run).to_string());
+    let twice = predict_json(twice_args);
     assert_eq!(twice["ensemble"][0], s(&run), "{twice}");
     for k in ["pitch", "yaw", "roll"] {
         let (a, b) = (twice[k].as_f64().unwrap(), pred[k].as_f64().unwrap());
         assert!((a - b).abs() < 1e-4, "{k}: {a} against {b} alone");
     }
     let missing = tmp.path().join("no-such-run");
-    let e = fails(
-        "predict",
-        &[
-            "--model",
-            s(&run),
-            "--depth",
-            s(&depth),
-            "--center",
-            &c,
-            "--ensemble",
-            s(&missing),
-        ],
-    );
+    let mut bad = frame_args(&["--ensemble"]);
+    bad.push(s(&missing).to_string());
+    let bad: Vec<&str> = bad.iter().map(String::as_str).collect();
+    let e = fails("predict", &bad);
     assert!(e.contains("--ensemble"), "{e}");
 
     // Bad input: clear errors, no panics.
