@@ -74,12 +74,14 @@ impl Trained {
     /// [`Trained::mirror_average`] is set (either target mirrors as the angles do).
     pub fn predict(&self, inputs: Vec<f32>, n: usize) -> Result<Vec<[f32; 3]>> {
         if self.ensemble.is_empty() {
-            return self.predict_one(inputs, n);
+            return self.predict_one(inputs, n, self.mirror_average);
         }
         let k = 1.0 / (1 + self.ensemble.len()) as f32;
         let mut sum = vec![[0.0f32; 3]; n];
+        // Every member is read as this network is, as in `evaluate`.
         for m in self.members() {
-            for (s, y) in sum.iter_mut().zip(m.predict_one(inputs.clone(), n)?) {
+            let y = m.predict_one(inputs.clone(), n, self.mirror_average)?;
+            for (s, y) in sum.iter_mut().zip(y) {
                 for j in 0..3 {
                     s[j] += k * y[j];
                 }
@@ -88,9 +90,15 @@ impl Trained {
         Ok(sum)
     }
 
-    /// [`Trained::predict`] of this network alone (its mirror average included).
-    fn predict_one(&self, inputs: Vec<f32>, n: usize) -> Result<Vec<[f32; 3]>> {
-        if !self.mirror_average {
+    /// [`Trained::predict`] of this network alone, averaged with its answers for the mirrored
+    /// inputs where `mirror_average` is set.
+    fn predict_one(
+        &self,
+        inputs: Vec<f32>,
+        n: usize,
+        mirror_average: bool,
+    ) -> Result<Vec<[f32; 3]>> {
+        if !mirror_average {
             return self.predict_plain(inputs, n);
         }
         let size = self.config.input_size;
@@ -949,20 +957,26 @@ mod tests {
             );
             let mut both = load_pretrained(BackendKind::Flex, engine).unwrap();
             both.join(side, "the mirror side").unwrap();
-            for ((m, a), b) in both
-                .predict(x.clone(), 3)
-                .unwrap()
-                .iter()
-                .zip(&on_x)
-                .zip(&got)
-            {
-                for k in 0..3 {
-                    assert!(
-                        (m[k] - 0.5 * (a[k] + b[k])).abs() < 1e-6,
-                        "{m:?} {a:?} {b:?}"
-                    );
+            let mean_of = |t: &Trained, a: &[[f32; 3]], b: &[[f32; 3]]| {
+                for ((m, a), b) in t.predict(x.clone(), 3).unwrap().iter().zip(a).zip(b) {
+                    for k in 0..3 {
+                        let want = 0.5 * (a[k] + b[k]);
+                        assert!((m[k] - want).abs() < 1e-6, "{m:?} {a:?} {b:?}");
+                    }
                 }
-            }
+            };
+            mean_of(&both, &on_x, &got);
+            // The ensemble's mirror average is every member's.
+            both.mirror_average = true;
+            let mut plain_m = load_pretrained(BackendKind::Flex, engine).unwrap();
+            plain_m.mirror_average = true;
+            let mut side_m = load_pretrained(BackendKind::Flex, engine).unwrap();
+            side_m.config.mirrored = Some(true);
+            side_m.mirror_average = true;
+            let a = plain_m.predict(x.clone(), 3).unwrap();
+            let b = side_m.predict(x.clone(), 3).unwrap();
+            assert_ne!(a, on_x, "the mirror average changes the answer");
+            mean_of(&both, &a, &b);
         }
     }
 
