@@ -19,9 +19,10 @@
 #                 mirror: the fresh chain, then K1: Y2 trained on every pair flipped
 #                 left-right (`train --mirror-prob 1`, session 37), a network of the other
 #                 projector side, also read as an ensemble with Y2 (sets named -27+Y2:
-#                 `eval --ensemble R/Y2`, 27 crops each); measured, 27 crops: K1 1.91 / 2.07 /
-#                 1.45 on test-f, the pair 1.79 / 1.96 / 1.36, 1.78 / 2.00 / 1.30 on dev-f,
-#                 1.75 / 2.05 / 1.39 on test-g (Y2 and K1 kept in trainer/pair)
+#                 `eval --ensemble R/Y2`, 27 crops each); K2 is K1 + 5 epochs; measured, 27
+#                 crops: K1 1.91 / 2.07 / 1.45 on test-f, with Y2 1.79 / 1.96 / 1.36, 1.78 /
+#                 2.00 / 1.30 on dev-f, 1.75 / 2.05 / 1.39 on test-g; Y2 + K2 1.78 / 1.96 /
+#                 1.36, 1.78 / 1.99 / 1.30, 1.74 / 2.04 / 1.38 (Y2 and K2 kept in trainer/pair)
 #   --work DIR    where D/ (datasets) and R/ (runs) go (default ./chain-work, git-ignored)
 #   --meshes DIR  the ICT FaceKit folder (default ../shared/meshes/ict-facekit)
 #   --until STAGE stop after this stage (default: the chain's last uniform-pose stage, X8 or WD0);

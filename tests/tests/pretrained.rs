@@ -82,9 +82,9 @@ fn the_built_in_model_reads_the_real_biwi_fixtures() {
 
 #[test]
 fn the_shipped_pair_reads_the_embedded_head() {
-    // trainer/pair: Y2 and K1, the network of the other projector side (model.mirrored), read
-    // as one ensemble. Measured on 200 frames of the embedded head: Y2 3.74 / 3.37 / 4.52, K1
-    // 3.75 / 3.21 / 4.57, the pair 3.67 / 3.17 / 4.51. K1 answers for the frame as given only if
+    // trainer/pair: Y2 and K2, the network of the other projector side (model.mirrored), read
+    // as one ensemble. Measured on 200 frames of the embedded head: Y2 3.74 / 3.37 / 4.52, K2
+    // 3.75 / 3.20 / 4.56, the pair 3.66 / 3.16 / 4.50. K2 answers for the frame as given only if
     // its input is flipped and its answer mirrored back: either step alone turns the signs of
     // yaw and roll, tens of degrees off at these poses.
     let pair = Path::new(env!("CARGO_MANIFEST_DIR")).join("../trainer/pair");
@@ -102,14 +102,14 @@ fn the_shipped_pair_reads_the_embedded_head() {
         assert!(table.contains("this model"), "{table}");
         serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap()
     };
-    let (y2, k1) = (pair.join("Y2"), pair.join("K1"));
-    let alone = read("k1", &["--model", s(&k1)]);
+    let (y2, k2) = (pair.join("Y2"), pair.join("K2"));
+    let alone = read("k2", &["--model", s(&k2)]);
     let m = mae(&alone);
-    assert!(m.iter().all(|&e| e < 8.0), "K1 alone: MAE {m:?}");
-    let both = read("pair", &["--model", s(&y2), "--ensemble", s(&k1)]);
+    assert!(m.iter().all(|&e| e < 8.0), "K2 alone: MAE {m:?}");
+    let both = read("pair", &["--model", s(&y2), "--ensemble", s(&k2)]);
     let m = mae(&both);
     assert!(m.iter().all(|&e| e < 8.0), "the pair: MAE {m:?}");
-    assert_eq!(both["ensemble"][0], s(&k1), "{both}");
+    assert_eq!(both["ensemble"][0], s(&k2), "{both}");
     // A member that crops otherwise cannot join: the built-in network crops as the pair does,
     // so this checks the other failure, a member that is not there.
     let missing = tmp.path().join("no-such-run");
