@@ -87,8 +87,16 @@ fn the_shipped_pair_reads_the_embedded_head() {
     // 3.75 / 3.20 / 4.56, the pair 3.66 / 3.16 / 4.50. K2 answers for the frame as given only if
     // its input is flipped and its answer mirrored back: either step alone turns the signs of
     // yaw and roll, tens of degrees off at these poses.
-    let pair = Path::new(env!("CARGO_MANIFEST_DIR")).join("../trainer/pair");
+    // eval caches its crops in the run folder: read copies, so the checkout stays as it is.
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../trainer/pair");
     let tmp = tempfile::tempdir().unwrap();
+    let pair = tmp.path().join("pair");
+    for run in ["Y2", "K2"] {
+        std::fs::create_dir_all(pair.join(run)).unwrap();
+        for f in ["model.json", "best.bpk", "run.json"] {
+            std::fs::copy(shipped.join(run).join(f), pair.join(run).join(f)).unwrap();
+        }
+    }
     let data = tmp.path().join("heads");
     let gen_args = ["--count", "24", "--out", s(&data), "--seed", "9", "-q"];
     ok(
