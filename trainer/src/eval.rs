@@ -101,11 +101,7 @@ impl Trained {
         if !mirror_average {
             return self.predict_plain(inputs, n);
         }
-        let size = self.config.input_size;
-        let mirrored: Vec<f32> = inputs
-            .chunks_exact(size * size)
-            .flat_map(|x| preprocess::mirror_input(x, size))
-            .collect();
+        let mirrored = preprocess::mirror_input(&inputs, self.config.input_size);
         let plain = self.predict_plain(inputs, n)?;
         let back = self.predict_plain(mirrored, n)?;
         Ok(plain
@@ -121,11 +117,7 @@ impl Trained {
         if !self.config.reads_mirrored() {
             return self.forward(inputs, n);
         }
-        let size = self.config.input_size;
-        let flipped: Vec<f32> = inputs
-            .chunks_exact(size * size)
-            .flat_map(|x| preprocess::mirror_input(x, size))
-            .collect();
+        let flipped = preprocess::mirror_input(&inputs, self.config.input_size);
         Ok(self
             .forward(flipped, n)?
             .into_iter()

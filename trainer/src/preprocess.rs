@@ -529,6 +529,7 @@ pub fn normalise(c: &Crop) -> Vec<f32> {
 /// A network input (`size` x `size`, rows) flipped left-right about the crop centre, the head
 /// centre's pixel: the input of the mirrored head, whose pose is
 /// [`headpose_core::pose::EulerDeg::mirrored`].
+/// It flips rows of `size`, so `x` may hold any number of stacked inputs: each is flipped.
 pub fn mirror_input(x: &[f32], size: usize) -> Vec<f32> {
     x.chunks_exact(size)
         .flat_map(|row| row.iter().rev().copied())
