@@ -102,7 +102,7 @@ case "$CHAIN" in
   long) STAGES=(F2 F2w F2y F2z TZ SZ SZ2 WD WD0 WDc) LAST=WD0 ;;
   wide) STAGES=(V1 V2 V3 V4) LAST=V4 ;;
   fresh) STAGES=(Y1 Y2) LAST=Y2 ;;
-  mirror) STAGES=(Y1 Y2 K1 K2) LAST=K2 ;;
+  mirror) STAGES=(Y1 Y2 K1 K2 K3) LAST=K3 ;;
   *) echo "error: --chain '$CHAIN' is not short, long, wide, fresh or mirror" >&2; exit 2 ;;
 esac
 UNTIL="${UNTIL:-$LAST}"
@@ -247,6 +247,8 @@ chain_mirror() {
   stage K1 5 "${N[@]}" --crop tilt --weight-decay 0 --init "$R/Y2" --mirror-prob 1 \
     --lr-start 0.002 --lr-end 0.00003
   stage K2 5 "${N[@]}" --crop tilt --weight-decay 0 --init "$R/K1" --mirror-prob 1 \
+    --lr-start 0.002 --lr-end 0.00003
+  stage K3 5 "${N[@]}" --crop tilt --weight-decay 0 --init "$R/K2" --mirror-prob 1 \
     --lr-start 0.002 --lr-end 0.00003
 }
 

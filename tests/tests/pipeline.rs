@@ -145,6 +145,30 @@ fn gen_train_eval_predict() {
     }
     assert!(table.contains("head's own axes"), "{table}");
 
+    // `--combine median --per-crop`: each prediction is the per-angle median over the three
+    // turns of the nine centres' mean, recomputed here from crops.csv.
+    let median_out = tmp.path().join("eval-median");
+    ok(
+        "eval",
+        &[
+            "--model",
+            s(&run),
+            "--data",
+            s(&test_data),
+            "--out",
+            s(&median_out),
+            "--center-average",
+            "2.5",
+            "--roll-average",
+            "5",
+            "--combine",
+            "median",
+            "--per-crop",
+            "--quiet",
+        ],
+    );
+    check_median(&median_out);
+
     let ds = Dataset::open(&test_data).unwrap();
     let l = &ds.labels[0];
     let depth = ds.depth_path(l);
@@ -187,6 +211,20 @@ fn gen_train_eval_predict() {
     for k in ["pitch", "yaw", "roll"] {
         let (a, b) = (twice[k].as_f64().unwrap(), pred[k].as_f64().unwrap());
         assert!((a - b).abs() < 1e-4, "{k}: {a} against {b} alone");
+    }
+    // The median of the turned crops: the run twice over is the run alone (each network-and-
+    // turn mean doubled leaves the median where it was); the JSON names the combination.
+    let median = predict_json(frame_args(&["--roll-average", "5", "--combine", "median"]));
+    assert_eq!(median["combine"], "median", "{median}");
+    let mut twice_args = frame_args(&["--roll-average", "5", "--combine", "median", "--ensemble"]);
+    twice_args.push(s(&run).to_string());
+    let twice = predict_json(twice_args);
+    for k in ["pitch", "yaw", "roll"] {
+        let (a, b) = (twice[k].as_f64().unwrap(), median[k].as_f64().unwrap());
+        assert!(
+            (a - b).abs() < 1e-4,
+            "{k}: median {a} twice against {b} alone"
+        );
     }
     let missing = tmp.path().join("no-such-run");
     let mut bad = frame_args(&["--ensemble"]);
@@ -498,4 +536,48 @@ fn a_wider_network_trains_restarts_onto_the_rotation_vector_and_evaluates() {
     assert!(err.contains("--filters"), "{err}");
     let table = ok("eval", &["--model", s(&warm), "--data", s(&data)]);
     assert!(table.contains("pitch"), "{table}");
+}
+
+/// predictions.csv of `eval --combine median --per-crop` against crops.csv: per frame and turn
+/// the mean over the centres, then the per-angle median over the turns (one network).
+fn check_median(out: &Path) {
+    use std::collections::BTreeMap;
+    let rows = |f: &str| -> Vec<Vec<f64>> {
+        let text = std::fs::read_to_string(out.join(f)).unwrap();
+        text.lines()
+            .skip(1)
+            .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+            .collect()
+    };
+    // id -> turn (as read) -> (sum of pitch, yaw, roll; count)
+    let mut sums: BTreeMap<i64, BTreeMap<String, ([f64; 3], f64)>> = BTreeMap::new();
+    let crops = rows("crops.csv");
+    for r in &crops {
+        let e = sums
+            .entry(r[0] as i64)
+            .or_default()
+            .entry(format!("{}", r[4]))
+            .or_insert(([0.0; 3], 0.0));
+        for k in 0..3 {
+            e.0[k] += r[5 + k];
+        }
+        e.1 += 1.0;
+    }
+    let pred = rows("predictions.csv");
+    assert_eq!(crops.len(), 27 * pred.len(), "27 crops a frame");
+    for p in &pred {
+        let turns = &sums[&(p[0] as i64)];
+        assert_eq!(turns.len(), 3, "{turns:?}");
+        for k in 0..3 {
+            let mut m: Vec<f64> = turns.values().map(|(s, n)| s[k] / n).collect();
+            m.sort_by(f64::total_cmp);
+            assert!(
+                (m[1] - p[5 + k]).abs() < 2e-3,
+                "frame {}: angle {k} median {} against {}",
+                p[0],
+                m[1],
+                p[5 + k]
+            );
+        }
+    }
 }

@@ -12,6 +12,7 @@ use headpose_core::{Convention, EulerDeg};
 use serde::{Deserialize, Serialize};
 
 use crate::backend::BackendKind;
+use crate::combine::{Combine, Term, combine};
 use crate::data::{CropStore, FrameMeta};
 use crate::infer::{Engine, FastNet};
 use crate::model::{HeadPoseNet, HeadPoseNetConfig};
@@ -34,6 +35,8 @@ pub struct Trained {
     /// Further networks (`eval --ensemble`), each read as this one is (crops, mirror average),
     /// the prediction the mean of all of theirs and this one's. They must crop as this one does.
     pub ensemble: Vec<Trained>,
+    /// How the answers of the crops and networks become one prediction.
+    pub combine: Combine,
 }
 
 impl Trained {
@@ -73,14 +76,10 @@ impl Trained {
     /// 64x64 inputs, averaged with those of the mirrored inputs where
     /// [`Trained::mirror_average`] is set (either target mirrors as the angles do).
     pub fn predict(&self, inputs: Vec<f32>, n: usize) -> Result<Vec<[f32; 3]>> {
-        if self.ensemble.is_empty() {
-            return self.predict_one(inputs, n, self.mirror_average);
-        }
-        let k = 1.0 / (1 + self.ensemble.len()) as f32;
+        let each = self.predict_members(inputs, n)?;
+        let k = 1.0 / each.len() as f32;
         let mut sum = vec![[0.0f32; 3]; n];
-        // Every member is read as this network is, as in `evaluate`.
-        for m in self.members() {
-            let y = m.predict_one(inputs.clone(), n, self.mirror_average)?;
+        for y in each {
             for (s, y) in sum.iter_mut().zip(y) {
                 for j in 0..3 {
                     s[j] += k * y[j];
@@ -88,6 +87,14 @@ impl Trained {
             }
         }
         Ok(sum)
+    }
+
+    /// [`Trained::predict`] of each of [`Trained::members`], in that order: every member is
+    /// read as this network is (mirror average), as in `evaluate`.
+    pub fn predict_members(&self, inputs: Vec<f32>, n: usize) -> Result<Vec<Vec<[f32; 3]>>> {
+        self.members()
+            .map(|m| m.predict_one(inputs.clone(), n, self.mirror_average))
+            .collect()
     }
 
     /// [`Trained::predict`] of this network alone, averaged with its answers for the mirrored
@@ -274,6 +281,7 @@ fn assemble(
         fast,
         mirror_average: false,
         ensemble: Vec::new(),
+        combine: Combine::Mean,
     })
 }
 
@@ -580,6 +588,9 @@ pub struct Report {
     /// before it: the model alone.
     #[serde(default)]
     pub ensemble: Vec<PathBuf>,
+    /// How the crops' and networks' answers were combined. Reports written before it: the mean.
+    #[serde(default)]
+    pub combine: Combine,
 }
 
 /// Evaluate a trained network on every frame of `stores[0]`. Further stores hold the same
@@ -590,6 +601,36 @@ pub fn evaluate(
     stores: &[CropStore],
     show_progress: bool,
 ) -> Result<(Report, Vec<[f64; 3]>)> {
+    evaluate_crops(t, stores, show_progress).map(|e| (e.report, e.pred))
+}
+
+/// The answers of one network of an ensemble on every frame of one crop store, in the camera's
+/// axes (mirror-averaged where the ensemble is): one of the terms whose mean is the prediction.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CropAnswers {
+    /// Index of the store in `evaluate_crops`' `stores`.
+    pub store: usize,
+    /// Index of the network in [`Trained::members`].
+    pub member: usize,
+    /// (pitch, yaw, roll) per frame, degrees.
+    pub answers: Vec<[f64; 3]>,
+}
+
+/// What [`evaluate_crops`] measured: the report, the per-frame predictions, and the answers they
+/// are the mean of (`eval --per-crop`, to study other ways of combining them offline).
+#[derive(Debug, Clone)]
+pub struct Evaluation {
+    pub report: Report,
+    pub pred: Vec<[f64; 3]>,
+    pub crops: Vec<CropAnswers>,
+}
+
+/// [`evaluate`], keeping every crop's and network's answers.
+pub fn evaluate_crops(
+    t: &Trained,
+    stores: &[CropStore],
+    show_progress: bool,
+) -> Result<Evaluation> {
     let Some(store) = stores.first() else {
         bail!("nothing to evaluate");
     };
@@ -615,10 +656,9 @@ pub fn evaluate(
         indicatif::ProgressBar::hidden()
     };
     let t0 = std::time::Instant::now();
-    let mut pred = vec![[0.0f64; 3]; idx.len()];
-    let share = 1.0 / (stores.len() * members.len()) as f64;
-    for s in stores {
-        for m in &members {
+    let mut crops = Vec::with_capacity(stores.len() * members.len());
+    for (si, s) in stores.iter().enumerate() {
+        for (mi, m) in members.iter().enumerate() {
             let predict = |mirror: bool| match &m.fast {
                 Some(f) => Ok(predict_frames_fast(
                     f,
@@ -639,13 +679,22 @@ pub fn evaluate(
                     *p = mirror_mean(*p, q);
                 }
             }
-            for (p, c) in pred.iter_mut().zip(s.to_camera(&idx, view)) {
-                for k in 0..3 {
-                    p[k] += c[k] * share;
-                }
-            }
+            crops.push(CropAnswers {
+                store: si,
+                member: mi,
+                answers: s.to_camera(&idx, view),
+            });
         }
     }
+    let terms: Vec<Term> = crops
+        .iter()
+        .map(|c| Term {
+            member: c.member,
+            roll_deg: stores[c.store].roll_deg,
+            answers: &c.answers,
+        })
+        .collect();
+    let pred = combine(t.combine, &terms);
     let fps = idx.len() as f64 / t0.elapsed().as_secs_f64();
     pb.finish_and_clear();
     let truth: Vec<[f64; 3]> = store
@@ -661,8 +710,8 @@ pub fn evaluate(
         }
     }
     let baseline = metrics(&vec![mean; truth.len()], &truth);
-    Ok((
-        Report {
+    Ok(Evaluation {
+        report: Report {
             model: PathBuf::new(),
             data: store.roots.clone(),
             metrics: metrics(&pred, &truth),
@@ -675,9 +724,11 @@ pub fn evaluate(
             crop_offsets_mm: stores.iter().map(|s| s.center_offset_mm).collect(),
             crop_rolls_deg: stores.iter().map(|s| s.roll_deg).collect(),
             ensemble: Vec::new(),
+            combine: t.combine,
         },
         pred,
-    ))
+        crops,
+    })
 }
 
 /// [`train::predict_frames`] with the fast engine (frames in parallel with rayon).

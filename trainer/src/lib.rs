@@ -10,6 +10,7 @@
 //! - [`protocol`]: the Biwi and ICT-3DHP evaluation protocols and the paper's Tables 1 and 2;
 //! - [`infer`]: the fast CPU inference engine (direct convolutions, AVX-512 at run time);
 //! - [`fasttrain`]: the CPU training engine on the same layout (hand-written backward, SGD);
+//! - [`combine`]: the mean or the median of the crops' and networks' answers;
 //! - [`eval`]: metrics (MAE +- std, geodesic error, shares under 5/10/15 degrees), plots, Table 1;
 //! - [`synth`]: a tiny analytic dataset writer for tests;
 //! - [`backend`]: `flex`, or `wgpu` / `tch` behind Cargo features;
@@ -20,6 +21,7 @@
 
 pub mod args;
 pub mod backend;
+pub mod combine;
 pub mod data;
 pub mod eval;
 pub mod fasttrain;

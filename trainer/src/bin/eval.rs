@@ -6,8 +6,11 @@ use std::process::ExitCode;
 use anyhow::{Context, Result};
 use clap::Parser;
 use headpose_train::BackendKind;
+use headpose_train::combine::Combine;
 use headpose_train::data::Source;
-use headpose_train::eval::{default_engine, evaluate, load_model, plot_errors, pretrained, table};
+use headpose_train::eval::{
+    default_engine, evaluate_crops, load_model, plot_errors, pretrained, table,
+};
 use headpose_train::protocol::{self, EvalDataset};
 use headpose_train::train::run_paths;
 
@@ -53,6 +56,17 @@ struct Args {
     /// second opinion whose errors differ (trainer README, session 37).
     #[arg(long, value_name = "RUN")]
     ensemble: Vec<PathBuf>,
+    /// Also write crops.csv: every network's answer on every crop of every frame (camera axes,
+    /// mirror-averaged where --mirror-average is on), the terms whose mean predictions.csv
+    /// holds; for studying other ways of combining them.
+    #[arg(long)]
+    per_crop: bool,
+    /// How the answers of the crops and networks become one prediction: `mean` (of them all), or
+    /// `median` (each network's answers at one turn of --roll-average averaged over the
+    /// --center-average centres, then the per-angle median of those means: robust to the turned
+    /// crops of profile views that scatter far; measured in trainer/README.md, session 38).
+    #[arg(long, value_enum, default_value_t = Combine::Mean)]
+    combine: Combine,
     /// Average the predictions of nine crops whose centres lie on a 3 x 3 grid MM apart in the
     /// camera's x and y around the head centre (test-time augmentation: nine times the cost,
     /// not in the paper). 2.5 mm, half an input pixel, is what was measured.
@@ -85,6 +99,7 @@ struct Args {
 fn run(a: Args) -> Result<()> {
     let mut trained = load_model(a.model.as_deref(), a.backend, default_engine(a.backend))?;
     trained.mirror_average = a.mirror_average;
+    trained.combine = a.combine;
     for run in &a.ensemble {
         let other = load_model(Some(run), a.backend, default_engine(a.backend))
             .with_context(|| format!("--ensemble {}", run.display()))?;
@@ -149,7 +164,11 @@ fn run(a: Args) -> Result<()> {
         }
         stores.push(store);
     }
-    let (mut report, pred) = evaluate(&trained, &stores, !a.quiet)?;
+    let headpose_train::eval::Evaluation {
+        mut report,
+        pred,
+        crops,
+    } = evaluate_crops(&trained, &stores, !a.quiet)?;
     let store = &stores[0];
     report.model = a
         .model
@@ -173,6 +192,21 @@ fn run(a: Args) -> Result<()> {
         ));
     }
     std::fs::write(out.join("predictions.csv"), per_frame)?;
+    if a.per_crop {
+        let mut csv = String::from("id,member,center_x,center_y,roll_deg,pitch,yaw,roll\n");
+        for c in &crops {
+            let s = &stores[c.store];
+            let [x, y, _] = s.center_offset_mm;
+            for (m, p) in s.meta.iter().zip(&c.answers) {
+                csv.push_str(&format!(
+                    "{},{},{x},{y},{},{:.3},{:.3},{:.3}\n",
+                    m.id, c.member, s.roll_deg, p[0], p[1], p[2]
+                ));
+            }
+        }
+        let path = out.join("crops.csv");
+        std::fs::write(&path, csv).with_context(|| format!("writing {}", path.display()))?;
+    }
     let m = &report.metrics;
     let relative = match &protocol {
         Some(p) if p.dataset == EvalDataset::Ict3dhp => {

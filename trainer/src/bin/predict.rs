@@ -7,6 +7,7 @@ use anyhow::{Context, Result, bail};
 use clap::Parser;
 use glam::DVec3;
 use headpose_core::{CameraPreset, Convention, DepthImage, EulerDeg, HeadPose};
+use headpose_train::combine::{Combine, Term, combine};
 use headpose_train::eval::{default_engine, load_model, load_trained_with};
 use headpose_train::infer::{self, Engine};
 use headpose_train::plot::{COLORS, line, polygon, text};
@@ -66,6 +67,12 @@ struct Args {
     /// `eval --ensemble`; not in the paper).
     #[arg(long, value_name = "RUN")]
     ensemble: Vec<PathBuf>,
+    /// How the answers of the crops and networks become one prediction: `mean` (of them all), or
+    /// `median` (each network's answers at one turn of --roll-average averaged over the
+    /// --center-average centres, then the per-angle median of those means: robust to the turned
+    /// crops of profile views that scatter far; measured in trainer/README.md, session 38).
+    #[arg(long, value_enum, default_value_t = Combine::Mean)]
+    combine: Combine,
     /// Average the predictions of nine crops whose centres lie on a 3 x 3 grid MM apart in the
     /// camera's x and y around the head centre (test-time augmentation: nine times the cost,
     /// not in the paper; see `eval --center-average`).
@@ -246,6 +253,7 @@ fn run(a: Args) -> Result<()> {
     let engine = a.engine.unwrap_or(default_engine(a.backend));
     let mut trained = load_model(a.model.as_deref(), a.backend, engine)?;
     trained.mirror_average = a.mirror_average;
+    trained.combine = a.combine;
     for run in &a.ensemble {
         let what = format!("--ensemble {}", run.display());
         let other = load_model(Some(run), a.backend, engine).context(what.clone())?;
@@ -295,17 +303,29 @@ fn run(a: Args) -> Result<()> {
         }
     }
     let t0 = std::time::Instant::now();
-    let ys = trained.predict(input, specs.len())?;
+    let each = trained.predict_members(input, specs.len())?;
     let ms = t0.elapsed().as_secs_f64() * 1e3;
-    // Each crop's prediction in the camera's axes, then their mean.
-    let mut angles = [0.0f64; 3];
-    for ((s, r), y) in specs.iter().zip(&ys) {
-        let c = geometry.to_camera_rolled(s.ray(&k), *r, trained.config.decode(*y));
-        for i in 0..3 {
-            angles[i] += c[i] / specs.len() as f64;
-        }
-    }
-    let [pitch, yaw, roll] = angles;
+    // Each network's prediction of each crop in the camera's axes, then `--combine`d.
+    let config = &trained.config;
+    let answers: Vec<(usize, f64, [[f64; 3]; 1])> = each
+        .iter()
+        .enumerate()
+        .flat_map(|(m, ys)| {
+            specs.iter().zip(ys).map(move |((s, r), y)| {
+                let c = geometry.to_camera_rolled(s.ray(&k), *r, config.decode(*y));
+                (m, *r, [c])
+            })
+        })
+        .collect();
+    let terms: Vec<Term> = answers
+        .iter()
+        .map(|(member, roll_deg, c)| Term {
+            member: *member,
+            roll_deg: *roll_deg,
+            answers: c,
+        })
+        .collect();
+    let [pitch, yaw, roll] = combine(trained.combine, &terms)[0];
     let e = EulerDeg::new(pitch, yaw, roll);
     let geodesic = truth
         .as_ref()
@@ -338,6 +358,7 @@ fn run(a: Args) -> Result<()> {
                 "center_mm": center.to_array(), "center_px": [uv.x, uv.y],
                 "overlay": overlay, "inference_ms": ms, "engine": engine.name(),
                 "mirror_average": trained.mirror_average,
+                "combine": trained.combine,
                 "ensemble": a.ensemble,
                 "crop_offsets_mm": offsets,
                 "crop_rolls_deg": rolls,
