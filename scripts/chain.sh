@@ -22,7 +22,10 @@
 #                 `eval --ensemble R/Y2`, 27 crops each); K2 is K1 + 5 epochs; measured, 27
 #                 crops: K1 1.91 / 2.07 / 1.45 on test-f, with Y2 1.79 / 1.96 / 1.36, 1.78 /
 #                 2.00 / 1.30 on dev-f, 1.75 / 2.05 / 1.39 on test-g; Y2 + K2 1.78 / 1.96 /
-#                 1.36, 1.78 / 1.99 / 1.30, 1.74 / 2.04 / 1.38 (Y2 and K2 kept in trainer/pair)
+#                 1.36, 1.78 / 1.99 / 1.30, 1.74 / 2.04 / 1.38; K3 and K4 5 epochs more each
+#                 (session 38), Y2 + K4 also read with `--combine median` (sets named
+#                 -27m+Y2): 1.76 / 1.92 / 1.34, 1.76 / 1.95 / 1.29, 1.74 / 1.99 / 1.37
+#                 (Y2 and K4 kept in trainer/pair)
 #   --work DIR    where D/ (datasets) and R/ (runs) go (default ./chain-work, git-ignored)
 #   --meshes DIR  the ICT FaceKit folder (default ../shared/meshes/ict-facekit)
 #   --until STAGE stop after this stage (default: the chain's last uniform-pose stage, X8 or WD0);
@@ -31,7 +34,7 @@
 #                 long:  F2 F2w F2y F2z TZ SZ SZ2 WD WD0 WDc
 #                 wide:  V1 V2 V3 V4
 #                 fresh: Y1 Y2
-#                 mirror: Y1 Y2 K1 K2
+#                 mirror: Y1 Y2 K1 K2 K3 K4
 #   --smoke       every count / 400 and every stage 1 epoch: checks that the recipe runs (minutes)
 #   --threads N   training threads (default 2, as every recorded run)
 #
@@ -102,7 +105,7 @@ case "$CHAIN" in
   long) STAGES=(F2 F2w F2y F2z TZ SZ SZ2 WD WD0 WDc) LAST=WD0 ;;
   wide) STAGES=(V1 V2 V3 V4) LAST=V4 ;;
   fresh) STAGES=(Y1 Y2) LAST=Y2 ;;
-  mirror) STAGES=(Y1 Y2 K1 K2 K3) LAST=K3 ;;
+  mirror) STAGES=(Y1 Y2 K1 K2 K3 K4) LAST=K4 ;;
   *) echo "error: --chain '$CHAIN' is not short, long, wide, fresh or mirror" >&2; exit 2 ;;
 esac
 UNTIL="${UNTIL:-$LAST}"
@@ -145,6 +148,8 @@ evaluate() { # RUN: the test sets with one crop, and the uniform ones with 27
     score "$1" "$set-27" "$set" --center-average 2.5 --roll-average 5
     [[ -z "$PARTNER" ]] || score "$1" "$set-27+$PARTNER" "$set" --center-average 2.5 \
       --roll-average 5 --ensemble "$R/$PARTNER"
+    [[ -z "$PARTNER" ]] || score "$1" "$set-27m+$PARTNER" "$set" --center-average 2.5 \
+      --roll-average 5 --ensemble "$R/$PARTNER" --combine median
   done
 }
 
@@ -249,6 +254,8 @@ chain_mirror() {
   stage K2 5 "${N[@]}" --crop tilt --weight-decay 0 --init "$R/K1" --mirror-prob 1 \
     --lr-start 0.002 --lr-end 0.00003
   stage K3 5 "${N[@]}" --crop tilt --weight-decay 0 --init "$R/K2" --mirror-prob 1 \
+    --lr-start 0.002 --lr-end 0.00003
+  stage K4 5 "${N[@]}" --crop tilt --weight-decay 0 --init "$R/K3" --mirror-prob 1 \
     --lr-start 0.002 --lr-end 0.00003
 }
 

@@ -102,18 +102,13 @@ fn gen_train_eval_predict() {
         "widened start {widened} vs its init {cold}"
     );
 
+    // eval of the run on the test frames into `out`, with `extra` flags.
+    let eval_into = |out: &Path, extra: &[&str]| -> String {
+        let args = ["--model", s(&run), "--data", s(&test_data), "--out", s(out)];
+        ok("eval", &[&args[..], extra].concat())
+    };
     let eval_out = tmp.path().join("eval");
-    let table = ok(
-        "eval",
-        &[
-            "--model",
-            s(&run),
-            "--data",
-            s(&test_data),
-            "--out",
-            s(&eval_out),
-        ],
-    );
+    let table = eval_into(&eval_out, &[]);
     for word in ["pitch", "roll", "yaw", "Venturelli"] {
         assert!(table.contains(word), "eval table lacks {word}:\n{table}");
     }
@@ -148,24 +143,10 @@ fn gen_train_eval_predict() {
     // `--combine median --per-crop`: each prediction is the per-angle median over the three
     // turns of the nine centres' mean, recomputed here from crops.csv.
     let median_out = tmp.path().join("eval-median");
-    ok(
-        "eval",
-        &[
-            "--model",
-            s(&run),
-            "--data",
-            s(&test_data),
-            "--out",
-            s(&median_out),
-            "--center-average",
-            "2.5",
-            "--roll-average",
-            "5",
-            "--combine",
-            "median",
-            "--per-crop",
-            "--quiet",
-        ],
+    let tta = ["--center-average", "2.5", "--roll-average", "5"];
+    eval_into(
+        &median_out,
+        &[&tta[..], &["--combine", "median", "--per-crop", "--quiet"]].concat(),
     );
     check_median(&median_out);
 

@@ -82,16 +82,17 @@ fn the_built_in_model_reads_the_real_biwi_fixtures() {
 
 #[test]
 fn the_shipped_pair_reads_the_embedded_head() {
-    // trainer/pair: Y2 and K2, the network of the other projector side (model.mirrored), read
-    // as one ensemble. Measured on 200 frames of the embedded head: Y2 3.74 / 3.37 / 4.52, K2
-    // 3.75 / 3.20 / 4.56, the pair 3.66 / 3.16 / 4.50. K2 answers for the frame as given only if
+    // trainer/pair: Y2 and K4, the network of the other projector side (model.mirrored), read
+    // as one ensemble. Measured on 200 frames of the embedded head (`gen --count 200 --seed 9`,
+    // one crop): Y2 3.48 / 3.18 / 4.16, K4 3.72 / 2.96 / 4.16, the pair 3.46 / 2.90 / 4.11;
+    // three turns, median 3.50 / 2.91 / 4.13. K4 answers for the frame as given only if
     // its input is flipped and its answer mirrored back: either step alone turns the signs of
     // yaw and roll, tens of degrees off at these poses.
     // eval caches its crops in the run folder: read copies, so the checkout stays as it is.
     let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../trainer/pair");
     let tmp = tempfile::tempdir().unwrap();
     let pair = tmp.path().join("pair");
-    for run in ["Y2", "K2"] {
+    for run in ["Y2", "K4"] {
         std::fs::create_dir_all(pair.join(run)).unwrap();
         for f in ["model.json", "best.bpk", "run.json"] {
             std::fs::copy(shipped.join(run).join(f), pair.join(run).join(f)).unwrap();
@@ -110,14 +111,30 @@ fn the_shipped_pair_reads_the_embedded_head() {
         assert!(table.contains("this model"), "{table}");
         serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap()
     };
-    let (y2, k2) = (pair.join("Y2"), pair.join("K2"));
-    let alone = read("k2", &["--model", s(&k2)]);
+    let (y2, k4) = (pair.join("Y2"), pair.join("K4"));
+    let alone = read("k4", &["--model", s(&k4)]);
     let m = mae(&alone);
-    assert!(m.iter().all(|&e| e < 8.0), "K2 alone: MAE {m:?}");
-    let both = read("pair", &["--model", s(&y2), "--ensemble", s(&k2)]);
+    assert!(m.iter().all(|&e| e < 8.0), "K4 alone: MAE {m:?}");
+    let both = read("pair", &["--model", s(&y2), "--ensemble", s(&k4)]);
     let m = mae(&both);
     assert!(m.iter().all(|&e| e < 8.0), "the pair: MAE {m:?}");
-    assert_eq!(both["ensemble"][0], s(&k2), "{both}");
+    assert_eq!(both["ensemble"][0], s(&k4), "{both}");
+    // The pair as its numbers were measured best (session 38): three turns, the median.
+    let pair_args = [
+        "--model",
+        s(&y2),
+        "--ensemble",
+        s(&k4),
+        "--roll-average",
+        "5",
+    ];
+    let median = read(
+        "median",
+        &[&pair_args[..], &["--combine", "median"]].concat(),
+    );
+    let m = mae(&median);
+    assert!(m.iter().all(|&e| e < 8.0), "the pair's median: MAE {m:?}");
+    assert_eq!(median["combine"], "median", "{median}");
     // A member that crops otherwise cannot join: the built-in network crops as the pair does,
     // so this checks the other failure, a member that is not there.
     let missing = tmp.path().join("no-such-run");
