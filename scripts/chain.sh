@@ -34,7 +34,7 @@
 #                 long:  F2 F2w F2y F2z TZ SZ SZ2 WD WD0 WDc
 #                 wide:  V1 V2 V3 V4
 #                 fresh: Y1 Y2
-#                 mirror: Y1 Y2 K1 K2 K3 K4
+#                 mirror: Y1 Y2 K1 K2 K3 K4 Y3
 #   --smoke       every count / 400 and every stage 1 epoch: checks that the recipe runs (minutes)
 #   --threads N   training threads (default 2, as every recorded run)
 #
@@ -105,7 +105,7 @@ case "$CHAIN" in
   long) STAGES=(F2 F2w F2y F2z TZ SZ SZ2 WD WD0 WDc) LAST=WD0 ;;
   wide) STAGES=(V1 V2 V3 V4) LAST=V4 ;;
   fresh) STAGES=(Y1 Y2) LAST=Y2 ;;
-  mirror) STAGES=(Y1 Y2 K1 K2 K3 K4) LAST=K4 ;;
+  mirror) STAGES=(Y1 Y2 K1 K2 K3 K4 Y3) LAST=Y3 ;;
   *) echo "error: --chain '$CHAIN' is not short, long, wide, fresh or mirror" >&2; exit 2 ;;
 esac
 UNTIL="${UNTIL:-$LAST}"
@@ -257,6 +257,9 @@ chain_mirror() {
     --lr-start 0.002 --lr-end 0.00003
   stage K4 5 "${N[@]}" --crop tilt --weight-decay 0 --init "$R/K3" --mirror-prob 1 \
     --lr-start 0.002 --lr-end 0.00003
+  # Y3: Y2 + 5 epochs of its own command, read with K4 (which had had 20 epochs since Y2).
+  PARTNER=K4
+  stage Y3 5 "${N[@]}" --crop tilt --weight-decay 0 --init "$R/Y2" --lr-start 0.002 --lr-end 0.00003
 }
 
 chain_long() {
