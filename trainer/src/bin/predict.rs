@@ -67,10 +67,8 @@ struct Args {
     /// `eval --ensemble`; not in the paper).
     #[arg(long, value_name = "RUN")]
     ensemble: Vec<PathBuf>,
-    /// How the answers of the crops and networks become one prediction: `mean` (of them all), or
-    /// `median` (each network's answers at one turn of --roll-average averaged over the
-    /// --center-average centres, then the per-angle median of those means: robust to the turned
-    /// crops of profile views that scatter far; measured in trainer/README.md, session 38).
+    /// How the answers of the crops and networks become one prediction: `mean` or `median`, as
+    /// `eval --combine` (`headpose_train::combine`).
     #[arg(long, value_enum, default_value_t = Combine::Mean)]
     combine: Combine,
     /// Average the predictions of nine crops whose centres lie on a 3 x 3 grid MM apart in the
