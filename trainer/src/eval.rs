@@ -149,7 +149,7 @@ impl Trained {
 
 /// The default engine for a backend: on flex (the CPU) the fast CPU engine ([`Engine::Fast`]),
 /// which gives burn's outputs (max |diff| 9.3e-8 measured, < 1e-4 tested) about 9x faster at
-/// batch 1 (BENCHMARKS.md, 04:57 run); on the GPU backends burn's forward on that device.
+/// batch 1 (docs/BENCHMARKS.md, 04:57 run); on the GPU backends burn's forward on that device.
 pub fn default_engine(backend: BackendKind) -> Engine {
     match backend {
         BackendKind::Flex => Engine::Fast,

@@ -4,7 +4,7 @@
 //! decay, then SGD's momentum without dampening or Adam's update: [`Optim`]).
 //!
 //! Why: burn's flex autodiff trains this small network at 0.36-0.41x PyTorch's CPU speed
-//! (BENCHMARKS.md), most of it spent outside the arithmetic. Here one sample (or one Siamese
+//! (docs/BENCHMARKS.md), most of it spent outside the arithmetic. Here one sample (or one Siamese
 //! pair) runs forward and backward on one thread, keeping its activations in cache:
 //! - the forward pass is the inference engine's, keeping each layer's output and, for the
 //!   pooled layers, which input of each pool window was the maximum (a [`Tape`] a sample;

@@ -33,7 +33,7 @@ pub(crate) const L: usize = 32;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Engine {
     /// This module's CPU engine (the default on the flex backend: burn's outputs, ~9x faster
-    /// at batch 1 in BENCHMARKS.md's 04:57 run).
+    /// at batch 1 in docs/BENCHMARKS.md's 04:57 run).
     Fast,
     /// burn's forward pass on the chosen `--backend` (the default on GPU backends).
     Burn,

@@ -55,7 +55,7 @@ struct Args {
     #[arg(long, value_enum, default_value_t = BackendKind::Flex)]
     backend: BackendKind,
     /// Forward pass: `fast` (the CPU engine of `headpose_train::infer`, the default with
-    /// `--backend flex`: burn's outputs, ~9x faster at batch 1 as measured in BENCHMARKS.md)
+    /// `--backend flex`: burn's outputs, ~9x faster at batch 1 as measured in docs/BENCHMARKS.md)
     /// or `burn` (burn's forward on --backend, the default on GPU backends).
     #[arg(long, value_enum)]
     engine: Option<Engine>,

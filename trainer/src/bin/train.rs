@@ -179,7 +179,7 @@ struct Args {
     backend: BackendKind,
     /// What computes the training steps: `fast` (the hand-written CPU forward and backward of
     /// `headpose_train::fasttrain`, the default with `--backend flex`: burn's gradients, 5-6x
-    /// faster as measured in BENCHMARKS.md) or `burn` (burn's autodiff on --backend, the default
+    /// faster as measured in docs/BENCHMARKS.md) or `burn` (burn's autodiff on --backend, the default
     /// on GPU backends). A run resumes only with the engine it started with.
     #[arg(long, value_enum)]
     engine: Option<Engine>,
