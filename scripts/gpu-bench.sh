@@ -41,7 +41,7 @@ fi
 
 if [[ "${TRAINER:-1}" == 1 ]]; then
   # The trainer's GPU backend: built here with --features wgpu (about 8 minutes on 16 cores the
-  # first time; see README "GPU training backends"). BENCH_REPS timed repetitions of each batch-64
+  # first time; see docs/guide.md, "GPU backends"). BENCH_REPS timed repetitions of each batch-64
   # figure; BENCH_DATA (a gen folder) gives real frames as inputs.
   REPS=${BENCH_REPS:-20}
   FEATURES=wgpu

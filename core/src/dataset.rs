@@ -34,11 +34,11 @@ pub fn frame_file(id: u64) -> String {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum HeadFrameFit {
-    /// The narrow face (ICT vertices 0-6705), since session 20: what `gen` writes.
+    /// The narrow face (ICT vertices 0-6705): what `gen` writes.
     #[default]
     NarrowFace,
-    /// The whole skin (face, scalp, neck stub, sockets): folders from before session 20, whose
-    /// `config.json` has no `head_frame`.
+    /// The whole skin (face, scalp, neck stub, sockets): folders written before `gen` recorded
+    /// its head-frame fit, whose `config.json` has no `head_frame`.
     WholeSkin,
 }
 

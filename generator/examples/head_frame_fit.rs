@@ -3,7 +3,8 @@
 //! degrees, small-angle) that a second least-squares fit on the narrow face, the whole face
 //! part and the whole skin adds to `IctModel::sample_person`'s. Correlating these with the
 //! per-person mean pitch error of an `eval` (predictions.csv) shows which surface a network
-//! reads the pose from; that is how the narrow face was chosen (trainer/README.md, session 20).
+//! reads the pose from; that is how the narrow face was chosen (docs/experiments.md, "The head
+//! frame fit").
 //!
 //! cargo run --release -p headpose-gen --example head_frame_fit -- ../shared/meshes/ict-facekit 1000 1030
 

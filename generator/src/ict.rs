@@ -224,7 +224,7 @@ impl IctModel {
     /// fitting only the narrow face would add, with slope -1.0 and correlation 0.5-0.77 over
     /// 60 unseen persons: the network reads the face, not the skull. Aligned on the narrow face,
     /// the same data and training gave a mean |per-person pitch bias| of 0.85-1.22 degrees
-    /// instead of 1.47-1.52 at Biwi-like poses (trainer/README.md, session 20).
+    /// instead of 1.47-1.52 at Biwi-like poses (docs/experiments.md, "The head frame fit").
     pub fn sample_person<R: Rng>(&self, rng: &mut R, scale: f32) -> Vec<Vec3> {
         let w: Vec<f32> = (0..self.identities.len())
             .map(|_| {

@@ -182,7 +182,7 @@ struct GenArgs {
     #[arg(long)]
     threads: Option<usize>,
     /// Renderer: cpu (the z-buffer rasteriser) or wgpu (off-screen on the GPU, in batches; the
-    /// sensor model still runs on the CPU). The frames agree but for edge pixels (README).
+    /// sensor model still runs on the CPU). The frames agree but for edge pixels (docs/design.md).
     #[arg(long, value_enum, default_value_t = RendererArg::Cpu)]
     renderer: RendererArg,
     /// No progress bar.

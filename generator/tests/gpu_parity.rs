@@ -18,7 +18,7 @@ use headgen::raster::{Culling, RenderTarget, rasterize};
 use headgen::scene::{SceneMesh, SceneParams, bend_neck, build_scene};
 use headpose_core::{EulerDeg, HeadPose, Intrinsics};
 
-/// The stated parity tolerance (README): over pixels covered by both renders, mean absolute
+/// The stated parity tolerance (docs/design.md): over pixels covered by both renders, mean absolute
 /// depth difference and its 99th percentile (mm); silhouette differences only on edges, and few.
 const MEAN_MM: f64 = 0.1;
 const P99_MM: f64 = 1.0;

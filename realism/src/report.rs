@@ -224,7 +224,7 @@ impl ReportRow {
 }
 
 impl Report {
-    /// The same comparison as a Markdown table (the README's realism table), numbers with
+    /// The same comparison as a Markdown table (as in docs/experiments.md), numbers with
     /// thousands separators: written as `realism.md` beside `realism.json`.
     pub fn to_markdown(&self) -> String {
         let mut out = String::from(

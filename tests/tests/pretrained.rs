@@ -63,7 +63,7 @@ fn the_built_in_model_reads_the_real_biwi_fixtures() {
         return;
     };
     // Geodesic errors measured 2.8, 5.6 and 5.7 degrees on the three frames with X6 (one
-    // person, whose head centre Biwi defines differently: trainer/README.md, session 18).
+    // person, whose head centre Biwi defines differently: docs/experiments.md, "Real Biwi frames").
     let fx = sh.join("fixtures/biwi/fanelli_demo");
     let tmp = tempfile::tempdir().unwrap();
     for n in ["00100", "00200", "00300"] {
@@ -119,7 +119,7 @@ fn the_shipped_pair_reads_the_embedded_head() {
     let m = mae(&both);
     assert!(m.iter().all(|&e| e < 8.0), "the pair: MAE {m:?}");
     assert_eq!(both["ensemble"][0], s(&k4), "{both}");
-    // The pair as its numbers were measured best (session 38): three turns, the median.
+    // The pair as its numbers were measured best (trainer/pair/README.md): three turns, the median.
     let pair_args = [
         "--model",
         s(&y2),

@@ -13,7 +13,7 @@
 //! - `BENCH_NATIVE_TANH=1`: burn's tanh instead of `1 - 2 / (exp(2x) + 1)`;
 //! - `BENCH_ACT=1`: also time the activation candidates on 1.73 M elements;
 //! - `BENCH_WIDTHS=F,FEATURES,HIDDEN`: time a network of other widths than the paper's 30,120,84
-//!   (the widened runs of the trainer README, e.g. 40,160,112);
+//!   (the widened runs of docs/experiments.md, e.g. 40,160,112);
 //! - `BENCH_ONLY=a,b`: only these figures, of `infer1`, `infer64`, `e2e`, `train-single`,
 //!   `train-siamese`, `fast` (the fast CPU engine's batch 1, batch 64 and end to end; flex only),
 //!   `fast-train` (the CPU training engine's single and Siamese steps; flex only)

@@ -4,10 +4,10 @@
 //! Test-time augmentation reads a frame through crops moved on a grid (`--center-average`),
 //! turned about the head centre's ray (`--roll-average`) and through several networks
 //! (`--ensemble`), every answer already turned into the camera's axes. The mean of them all is
-//! the default. The median is the robust alternative measured in session 38: the answers of
+//! the default. The median is the robust alternative, as measured: the answers of
 //! the turned crops of a profile view scatter widely (roll spread over the six network-and-turn
 //! means 1.8-2.3 degrees at |yaw| > 60 against 0.8 below 30), and one far answer moves a mean
-//! but not a median (trainer/README.md, "The median of the turned crops").
+//! but not a median (docs/experiments.md, "The mirror side, ensembles and the median").
 
 use serde::{Deserialize, Serialize};
 

@@ -283,7 +283,7 @@ impl From<PathBuf> for Source {
     }
 }
 
-/// A note for ICT datasets written before `gen` recorded its head-frame fit (session 20): their
+/// A note for ICT datasets written before `gen` recorded its head-frame fit: their
 /// persons were fitted on the whole skin, so their labels differ from today's folders' by a
 /// degree or two per person, and the two should not be mixed in one training set.
 fn head_frame_note(ds: &Dataset) -> Option<String> {
@@ -291,8 +291,9 @@ fn head_frame_note(ds: &Dataset) -> Option<String> {
     let today = headpose_core::dataset::HeadFrameFit::default();
     (fit != today).then(|| {
         format!(
-            "ICT persons fitted on the {fit} (a gen from before session 20); today's gen fits \
-             the {today}, so the two kinds of folder label the same head pose differently"
+            "ICT persons fitted on the {fit} (a folder written before gen recorded its \
+             head-frame fit); today's gen fits the {today}, so the two kinds of folder label the \
+             same head pose differently"
         )
     })
 }

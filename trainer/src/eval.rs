@@ -440,7 +440,7 @@ pub struct PerAngle {
 /// How much of the error is each person's own constant offset. A network that reads a new
 /// face's "pose 0" wrongly errs by the same amount on every frame of that person; this is what
 /// showed that the head frame fitted on the whole skin could not be read from a frame
-/// (trainer/README.md, session 20).
+/// (docs/experiments.md, "The head frame fit").
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PerPerson {
     /// Persons (dataset folder and identity) among the frames.
@@ -504,7 +504,7 @@ pub fn per_person(meta: &[FrameMeta], pred: &[[f64; 3]], truth: &[[f64; 3]]) -> 
 /// convention (`Rx(pitch) Ry(yaw) Rz(roll)`) the pitch and roll axes line up as |yaw| nears 90,
 /// so the same rotation error reads as ever larger pitch and roll errors, in opposite
 /// directions: a set with many profile views scores worse per angle while its geodesic error
-/// stays flat (trainer/README.md, session 20). The bands show which of the two a set has.
+/// stays flat (docs/experiments.md). The bands show which of the two a set has.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct YawBand {
     /// |yaw| from `lo_deg` (inclusive) to `hi_deg` (exclusive), degrees.

@@ -65,7 +65,7 @@ impl SimdLevel {
         match self {
             // Not `pulp::Arch::new()`: with the features burn-flex's gemm builds pulp with
             // (x86-v4 without x86-v3) it knows only AVX-512 and scalar, so an AVX2 CPU ran the
-            // scalar path, its f32 fused multiply-adds emulated in software (session 35: a
+            // scalar path, its f32 fused multiply-adds emulated in software (measured: a
             // 27-crop evaluation ran over 20 minutes on an AMD EPYC without AVX-512).
             #[cfg(target_arch = "x86_64")]
             SimdLevel::Best => match pulp::x86::V4::try_new() {
@@ -326,8 +326,9 @@ impl Params {
     /// noise of `noise` times the layer's weight standard deviation, and its outgoing weights in
     /// the next layer are zero: the outputs are exactly the narrower network's, whatever the
     /// noise. Unlike Net2WiderNet's split copies (Chen, Goodfellow and Shlens 2016), which
-    /// share their original's gradient and so stay near-copies (session 30's W8 with them: the
-    /// narrower network's validation error after an epoch), the new units differ from the start and their outgoing weights get
+    /// share their original's gradient and so stay near-copies (a widened network built with them
+    /// matched the narrower one's validation error after an epoch; docs/experiments.md,
+    /// "Network width"), the new units differ from the start and their outgoing weights get
     /// their own gradient at the first step. The units copied depend on `seed` alone, the noise
     /// on `seed` and `noise`.
     pub fn widened(&self, layer: usize, cout: usize, noise: f32, seed: u64) -> Result<Params> {

@@ -65,7 +65,7 @@ pub struct HeadPoseNetConfig {
     #[config(default = 90.0)]
     pub angle_scale_deg: f64,
     /// Compute tanh as `1 - 2 / (exp(2x) + 1)` (the same function): flex's own tanh is about
-    /// 5x slower than its exp (measured, see the README).
+    /// 5x slower than its exp (measured, see docs/BENCHMARKS.md).
     #[config(default = true)]
     pub exp_tanh: bool,
     /// What the outputs mean; absent (`None`, as in every model.json written before it

@@ -79,7 +79,7 @@ impl CropSpec {
 /// eight points of the 3 x 3 grid at `-STEP, 0, +STEP` mm in the camera's x and y. A network
 /// trained on exactly centred crops reads part of the pose from where the face lies in the
 /// crop, so each moved crop gives a slightly biased prediction, and the biases of opposite
-/// moves cancel in the mean (measured in the trainer README, session 24).
+/// moves cancel in the mean (docs/experiments.md, "Test-time crops").
 pub fn center_grid(step_mm: f64) -> Vec<[f64; 3]> {
     let mut g = vec![[0.0; 3]];
     for dy in [-1.0, 0.0, 1.0] {
@@ -104,7 +104,7 @@ pub fn ray_roll(ray: [f64; 2], roll_deg: f64) -> DMat3 {
 /// The view rolls of `--roll-average STEP`: none first, then `-STEP` and `+STEP` degrees. The
 /// in-plane turn of the crop is the rotation a frontal network reads worst at profile (where
 /// it is the nod), and predictions on crops turned by opposite amounts, turned back, average
-/// their errors (trainer README, session 25).
+/// their errors (docs/experiments.md, "Test-time crops").
 pub fn roll_grid(step_deg: f64) -> Vec<f64> {
     vec![0.0, -step_deg, step_deg]
 }

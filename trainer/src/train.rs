@@ -65,8 +65,8 @@ pub enum LossOn {
 
 /// Weights of each angle's squared error in the loss (`train --angle-weights P,R,Y`), in every
 /// term alike (`L_cnn1`, `L_cnn2`, `L_siam`). The paper weighs the three equally; a network too
-/// small to fit every pose (sessions 27-28: no generalisation gap) spends its capacity where the
-/// loss pulls, so an angle with room under a goal (yaw) can give some of it to one without
+/// small to fit every pose (no generalisation gap, docs/experiments.md) spends its capacity where
+/// the loss pulls, so an angle with room under a goal (yaw) can give some of it to one without
 /// (roll). Taken as a loss space `sqrt(w_k) * angle_k`: the same [`crate::fasttrain::Head`]
 /// path as `--loss-on angles`, so Huber's penalty applies to the weighted residual.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -173,8 +173,8 @@ pub struct TrainConfig {
     /// predictions (`eval --mirror-average`). A Kinect v1 frame's projector shadows fall on one
     /// side, so a network that never saw them on the other reads mirrored frames badly; trained
     /// on both, its two answers for a frame are errors far less alike than its answers on
-    /// other crops of it (trainer README, session 37). Absent (every train.json written before
-    /// it) is none.
+    /// other crops of it (docs/experiments.md, "The mirror side, ensembles and the median").
+    /// Absent (every train.json written before it) is none.
     pub mirror_prob: Option<f64>,
 }
 
@@ -309,7 +309,7 @@ impl TrainConfig {
             bail!(
                 "--optimizer adam takes per-weight steps of about the learning rate, so --lr-start \
                  {} would move every weight that far each step: give Adam's rates explicitly, \
-                 at most 0.001 (1e-5 to 3e-5 fine-tune a trained run; trainer README, session 31)",
+                 at most 0.001 (1e-5 to 3e-5 fine-tune a trained run; docs/experiments.md)",
                 self.lr_start.max(self.lr_end)
             );
         }

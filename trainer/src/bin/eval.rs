@@ -53,7 +53,7 @@ struct Args {
     /// Average the predictions of this further run with --model's (repeat for several; each
     /// read with the same crops and mirror average; not in the paper). A run trained with
     /// `train --mirror-prob 1` reads every frame mirrored, so it joins a plain network as a
-    /// second opinion whose errors differ (trainer README, session 37).
+    /// second opinion whose errors differ (docs/experiments.md).
     #[arg(long, value_name = "RUN")]
     ensemble: Vec<PathBuf>,
     /// Also write crops.csv: every network's answer on every crop of every frame (camera axes,
@@ -64,7 +64,7 @@ struct Args {
     /// How the answers of the crops and networks become one prediction: `mean` (of them all), or
     /// `median` (each network's answers at one turn of --roll-average averaged over the
     /// --center-average centres, then the per-angle median of those means: robust to the turned
-    /// crops of profile views that scatter far; measured in trainer/README.md, session 38).
+    /// crops of profile views that scatter far; measured in docs/experiments.md).
     #[arg(long, value_enum, default_value_t = Combine::Mean)]
     combine: Combine,
     /// Average the predictions of nine crops whose centres lie on a 3 x 3 grid MM apart in the

@@ -133,10 +133,10 @@ struct Args {
     loss_reduction: LossReduction,
     /// The optimiser: `sgd` (the paper's, with --momentum) or `adam` (beta_1 = --momentum,
     /// beta_2 0.999, epsilon 1e-8; its rates are per-weight steps, far smaller than SGD's: a
-    /// trained run fine-tunes at 1e-5 to 3e-5 as SGD does at 3e-4 to 2e-3, see the trainer
-    /// README, session 31; above 0.001 it is refused). Both clip the same way (--grad-clip) and
-    /// add --weight-decay to the gradient (L2, not AdamW's decoupled decay), which Adam then
-    /// divides by the gradient's running size like the rest of it.
+    /// trained run fine-tunes at 1e-5 to 3e-5 as SGD does at 3e-4 to 2e-3, see
+    /// docs/experiments.md, "Loss and optimiser"; above 0.001 it is refused). Both clip the
+    /// same way (--grad-clip) and add --weight-decay to the gradient (L2, not AdamW's decoupled
+    /// decay), which Adam then divides by the gradient's running size like the rest of it.
     #[arg(long, value_enum, default_value_t = Optimizer::Sgd)]
     optimizer: Optimizer,
     /// SGD's momentum, Adam's beta_1.
@@ -144,7 +144,7 @@ struct Args {
     momentum: f64,
     /// L2 weight decay, added to the gradient (the paper's 5e-4, with SGD). On the paper's small network its penalty
     /// ends as large as the loss itself (SZ2: 5e-4 / 2 * |w|^2 = 0.0103 against a training
-    /// loss of 0.0108), so it holds the fit back; see the trainer README, session 25.
+    /// loss of 0.0108), so it holds the fit back; see docs/experiments.md, "Weight decay".
     #[arg(long, default_value_t = 5e-4, value_name = "W")]
     weight_decay: f64,
     /// Clip each parameter's gradient to this L2 norm (0 = no clipping).
@@ -160,7 +160,7 @@ struct Args {
     #[arg(long)]
     no_augment: bool,
     /// Probability of the paper's patch augmentation per sample (a sub-window at a corner, a
-    /// side or the centre, resized back) [default: the run config's, see trainer/README.md].
+    /// side or the centre, resized back) [default: the run config's, see docs/guide.md].
     #[arg(long, value_name = "P")]
     patch_prob: Option<f64>,
     /// Smallest patch side as a fraction of the crop side.
