@@ -1,34 +1,30 @@
 #!/usr/bin/env bash
-# The training chains behind the best models in trainer/README.md, as one resumable script:
-# the data (`gen`), every warm restart in order, and the evaluations on the three test sets.
-# The run folders and scripts of earlier sessions lived on scratch disks that are gone; this is
-# the recipe they recorded, so the numbers can be rebuilt on any machine.
+# The training chains behind the networks in trainer/pretrained and trainer/pair (and the
+# other chains in docs/experiments.md), as one resumable script: the data (`gen`), every warm
+# restart in order, and the evaluations on the test sets. Most stages' original run folders were
+# lost with the machines they ran on; this is the recipe they recorded, so the numbers can be
+# rebuilt on any machine (they have been, to the hundredth; docs/experiments.md, "The training
+# chains").
 #
-#   scripts/chain.sh [--chain short|long] [--work DIR] [--meshes DIR] [--until STAGE] [--smoke]
-#                    [--threads N]
+#   scripts/chain.sh [--chain short|long|wide|fresh|mirror] [--work DIR] [--meshes DIR]
+#                    [--until STAGE] [--smoke] [--threads N]
 #
-#   --chain NAME  short (default): low weight decay from the start, then no decay (sessions 26-27);
-#                 long: the paper's decay until SZ2, as sessions 20-25 ran it;
+#   --chain NAME  short (default): a tenth of the paper's weight decay from scratch, then warm
+#                 restarts at none on more frames; X6 is the built-in network (trainer/pretrained);
+#                 long: the paper's decay until SZ2, then WD, WD0 and the Biwi-like WDc;
 #                 wide: X6 widened to 48 / 192 / 128 and trained on 6,000 persons no earlier
-#                 stage saw (session 34); needs R/X6 (--chain short --until X6, or X6's run
-#                 folder: trainer/pretrained as of commit c0bd3f4);
-#                 fresh: X6 as it is (30 / 120 / 84) on those 6,000 new persons (session 36),
-#                 X7's restart with only the persons changed; needs R/X6 as wide does.
-#                 Y1 measured 0.00-0.02 better than X6, Y2 0.01 more (trainer/README.md,
-#                 sessions 35-36);
-#                 mirror: the fresh chain, then K1: Y2 trained on every pair flipped
-#                 left-right (`train --mirror-prob 1`, session 37), a network of the other
-#                 projector side, also read as an ensemble with Y2 (sets named -27+Y2:
-#                 `eval --ensemble R/Y2`, 27 crops each); K2 is K1 + 5 epochs; measured, 27
-#                 crops: K1 1.91 / 2.07 / 1.45 on test-f, with Y2 1.79 / 1.96 / 1.36, 1.78 /
-#                 2.00 / 1.30 on dev-f, 1.75 / 2.05 / 1.39 on test-g; Y2 + K2 1.78 / 1.96 /
-#                 1.36, 1.78 / 1.99 / 1.30, 1.74 / 2.04 / 1.38; K3 and K4 5 epochs more each
-#                 (session 38), Y2 + K4 also read with `--combine median` (sets named
-#                 -27m+Y2): 1.76 / 1.92 / 1.34, 1.76 / 1.95 / 1.29, 1.74 / 1.99 / 1.37
-#                 (Y2 and K4 kept in trainer/pair)
+#                 stage saw; needs R/X6 (--chain short --until X6, or a copy of
+#                 trainer/pretrained);
+#                 fresh: X6 as it is (30 / 120 / 84) on those 6,000 new persons (Y1, Y2), X7's
+#                 restart with only the persons changed; needs R/X6 as wide does;
+#                 mirror: the fresh chain, then K1-K4: Y2 trained on every pair flipped
+#                 left-right (`train --mirror-prob 1`), a network of the other projector side,
+#                 also read as an ensemble with Y2 (sets named -27+Y2: `eval --ensemble R/Y2`,
+#                 27 crops each; -27m+Y2: with `--combine median`), then Y3 (Y2 + 5 epochs) read
+#                 with K4. Y2 and K4 are kept in trainer/pair.
 #   --work DIR    where D/ (datasets) and R/ (runs) go (default ./chain-work, git-ignored)
 #   --meshes DIR  the ICT FaceKit folder (default ../shared/meshes/ict-facekit)
-#   --until STAGE stop after this stage (default: the chain's last uniform-pose stage, X8 or WD0);
+#   --until STAGE stop after this stage (default: the chain's last uniform-pose stage);
 #                 stages, in order:
 #                 short: T2d X1 X2 X3 X4 X5 X6 X7 X8 Xc
 #                 long:  F2 F2w F2y F2z TZ SZ SZ2 WD WD0 WDc
@@ -45,43 +41,48 @@
 # test-time crops (`eval --center-average 2.5 --roll-average 5`); dev-f and test-g are two more
 # uniform sets of unseen persons (ids 1100-1129, 1200-1259), the three together the goal's test.
 #
-# Recorded results (pitch / roll / yaw MAE, degrees; uniform = D/test-f, Biwi-like = test-biwi-f
-# and test-biwi2-f), 2 threads on this project's 2-core machines: 96-105 s per 80,000-frame
-# epoch and 197-211 s per 160,000 (session 28, 1,290-1,415 samples/s), `gen` 4-7 min per
-# 80,000 frames; T2d, X1 and X2 with their data took 1 h 29 min (session 28, uniform test set only):
-#   F2   16 epochs, 80k frames, lr 0.1 -> 0.001             uniform 2.55 / 2.56 / 1.73   (session 20)
-#   F2z  after F2w, F2y, F2z                                uniform 2.37 / 2.41 / 1.65   (session 21)
-#   TZ   F2z + 6 epochs --crop tilt on 160k frames          uniform 2.11 / 2.29 / 1.61   (session 23)
-#   SZ2  TZ + 12 epochs                                     uniform 2.04 / 2.24 / 1.57   (session 24)
-#   WD0  SZ2 + 6 epochs at weight decay 5e-5, + 6 at 0      uniform 1.94 / 2.14 / 1.49   (session 25)
+# Recorded results (pitch / roll / yaw MAE, degrees, in the angles of R = Rx(pitch) Ry(yaw)
+# Rz(roll); uniform = D/test-f, Biwi-like = test-biwi-f and test-biwi2-f; 27 crops = test-f-27).
+# Time, 2 threads on 2-core machines: 96-105 s per 80,000-frame epoch and 197-211 s per 160,000
+# on an Intel Xeon (1,290-1,415 samples/s), `gen` 4-7 min per 80,000 frames; T2d, X1 and X2
+# with their data 1 h 29 min; T2d to X6 about 2 h 20 min on an AMD EPYC (docs/BENCHMARKS.md).
+#   F2   16 epochs, 80k frames, lr 0.1 -> 0.001             uniform 2.55 / 2.56 / 1.73
+#   F2z  after F2w, F2y, F2z                                uniform 2.37 / 2.41 / 1.65
+#   TZ   F2z + 6 epochs --crop tilt on 160k frames          uniform 2.11 / 2.29 / 1.61
+#   SZ2  TZ + 12 epochs                                     uniform 2.04 / 2.24 / 1.57
+#   WD0  SZ2 + 6 epochs at weight decay 5e-5, + 6 at 0      uniform 1.94 / 2.14 / 1.49
 #   WDc  WD + 6 epochs on 40k Biwi-like frames              Biwi-like 1.37 / 1.25 / 1.27 and
-#                                                           1.22 / 1.25 / 1.18           (session 25)
-# and the short chain (27 crops = test-f-27):
-#   T2d  16 epochs, 80k frames, decay 5e-5                  uniform 2.19 / 2.45 / 1.60   (session 28)
-#   X1   T2d + 6 epochs on 160k at no decay                 uniform 2.09 / 2.34 / 1.55   (sessions 26, 28)
+#                                                           1.22 / 1.25 / 1.18
+# and the short chain:
+#   T2d  16 epochs, 80k frames, decay 5e-5                  uniform 2.19 / 2.45 / 1.60
+#   X1   T2d + 6 epochs on 160k at no decay                 uniform 2.09 / 2.34 / 1.55
 #   X2   X1 + 6 epochs                                      uniform 2.07 / 2.31 / 1.53,
-#                                                           27 crops 1.96 / 2.17 / 1.45  (sessions 27, 28)
+#                                                           27 crops 1.96 / 2.17 / 1.45
 #   X3   X2 + 5 epochs on 240k                              uniform 2.04 / 2.26 / 1.51,
-#                                                           27 crops 1.93 / 2.12 / 1.44  (session 27)
+#                                                           27 crops 1.93 / 2.12 / 1.44
 #   X4   X3 + 5 epochs, lr 0.003 -> 0.00005                uniform 2.01 / 2.24 / 1.50,
-#                                                           27 crops 1.91 / 2.10 / 1.42  (session 29)
+#                                                           27 crops 1.91 / 2.10 / 1.42
 #   X5   X4 + 5 epochs                                      uniform 2.00 / 2.22 / 1.49,
-#                                                           27 crops 1.89 / 2.08 / 1.41  (session 29)
+#                                                           27 crops 1.89 / 2.08 / 1.41
 #   X6   X5 + 5 epochs, lr 0.002 -> 0.00003                uniform 1.98 / 2.21 / 1.48,
-#                                                           27 crops 1.88 / 2.07 / 1.41  (session 29)
+#                                                           27 crops 1.88 / 2.07 / 1.41
 #   X7   X6 + 5 epochs                                      uniform 1.97 / 2.19 / 1.47,
-#                                                           27 crops 1.87 / 2.06 / 1.40  (session 29)
+#                                                           27 crops 1.87 / 2.06 / 1.40
 #   X8   X7 + 5 epochs                                      uniform 1.96 / 2.18 / 1.47,
-#                                                           27 crops 1.86 / 2.05 / 1.39  (session 30)
+#                                                           27 crops 1.86 / 2.05 / 1.39
 #   Xc: not yet measured
-#   Session 33 rebuilt T2d to X6 on a 2-core AMD EPYC (T2d 56-75 s an epoch, X3-X6 161-222 s),
-#   each to the hundredth of the numbers above; X6 is kept in trainer/pretrained, the built-in
-#   network of eval and predict, so a later chain can start from it (--init trainer/pretrained).
+# and the mirror chain (27 crops each, test-f / dev-f / test-g):
+#   Y2       X6 + 10 epochs on new persons                  1.85 / 2.05 / 1.39, 1.85 / 2.10 / 1.35,
+#                                                           1.83 / 2.12 / 1.44
+#   Y2 + K1  mean                                           1.79 / 1.96 / 1.36, 1.79 / 2.00 / 1.30,
+#                                                           1.75 / 2.05 / 1.39
+#   Y2 + K4  --combine median                               1.76 / 1.92 / 1.34, 1.76 / 1.95 / 1.29,
+#                                                           1.74 / 1.99 / 1.37
 #   (Not stages: X7 widened, `train ... --init X7 --filters 40 --features 160 --hidden 112`
-#   with X8's flags, W8 in trainer/README.md's session 30, 27 crops 1.86 / 2.04 / 1.39; W9 and
-#   W10, 4 and 5 more epochs of the same command, 27 crops 1.85 / 2.04 / 1.38 and 1.84 / 2.01 /
-#   1.37 (session 31); W11, W10 widened to 48 / 192 / 128 and 4 epochs, 1.82 / 2.01 / 1.37;
-#   W12, 2 more at lr 0.001 -> 0.00003, 1.82 / 2.00 / 1.37.)
+#   with X8's flags, W8 in docs/experiments.md, "Network width", 27 crops 1.86 / 2.04 / 1.39; W9
+#   and W10, 4 and 5 more epochs of the same command, 27 crops 1.85 / 2.04 / 1.38 and 1.84 /
+#   2.01 / 1.37; W11, W10 widened to 48 / 192 / 128 and 4 epochs, 1.82 / 2.01 / 1.37; W12, 2 more
+#   at lr 0.001 -> 0.00003, 1.82 / 2.00 / 1.37.)
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -156,7 +157,7 @@ evaluate() { # RUN: the test sets with one crop, and the uniform ones with 27
 share_crops() { # NAME [train flags...]: a new warm restart reads the crops its --init cached
   # The crop caches are named by their labels and crop geometry, so the run a stage starts from
   # holds the same files for the same data: hard links save cropping 240,000 frames again
-  # (3-3.5 minutes a stage in session 33) and take no disk.
+  # (3-3.5 minutes a stage, measured) and take no disk.
   local name=$1 init=""; shift
   while [[ $# -gt 0 ]]; do [[ "$1" == --init ]] && init=$2; shift; done
   [[ -n "$init" && -d "$init/data" && ! -e "$R/$name/log.json" ]] || return 0
@@ -207,7 +208,7 @@ chain_short() {
 new_persons() { # the three draws of persons no stage of the short chain saw, after X6
   [[ -f "$R/X6/best.bpk" ]] || {
     echo "error: the $CHAIN chain starts from X6: no $R/X6/best.bpk (run --chain short --until X6," \
-      "or copy X6's run folder there: trainer/pretrained as of commit c0bd3f4)" >&2; exit 2; }
+      "or copy trainer/pretrained, which is X6, there)" >&2; exit 2; }
   dataset train-n23 80000 7000..9000 23
   dataset train-n24 80000 5000..7000 24
   dataset train-n25 80000 9000..11000 25
@@ -215,13 +216,13 @@ new_persons() { # the three draws of persons no stage of the short chain saw, af
 }
 
 chain_wide() {
-  # The network fits the persons it trained on better than new ones after 175 epochs (session
-  # 32), so the wider network trains on new persons: three draws of 2,000 each, none of them in
+  # The network fits the persons it trained on better than new ones after 175 epochs
+  # (docs/experiments.md), so the wider network trains on new persons: three draws of 2,000 each, none of them in
   # train-f, f21 or f22 (ids 3000-4999) or the test sets.
   local N; new_persons
   local X=(--crop tilt --weight-decay 0)
   # V1 is one epoch: on an AVX2-only 2-core machine a wide epoch over the 240,000 frames takes
-  # over 15 minutes (session 35), and a session has about three hours.
+  # over 15 minutes (measured), so the first wide stage ends, and is evaluated, after one.
   stage V1 1 "${N[@]}" "${X[@]}" --init "$R/X6" --filters 48 --features 192 --hidden 128 \
     --lr-start 0.002 --lr-end 0.00003
   stage V2 5 "${N[@]}" "${X[@]}" --init "$R/V1" --lr-start 0.002 --lr-end 0.00003
@@ -241,10 +242,10 @@ chain_fresh() {
 
 chain_mirror() {
   # Y2's answers on a frame and on its mirror image have errors that correlate at only
-  # 0.61-0.68 (27 crops, session 37), but the mirrored ones are far worse (roll 2.9-3.1): the
+  # 0.61-0.68 (27 crops), but the mirrored ones are far worse (roll 2.9-3.1): the
   # projector shadows fall on the side no training frame had them. Trained on both sides at
   # once (--mirror-prob 0.5) the 30-filter network lost more roll than the mean of its two
-  # answers gained (2 epochs, trainer README); K1 learns the other side alone, from Y2, and
+  # answers gained (2 epochs; docs/experiments.md); K1 learns the other side alone, from Y2, and
   # joins Y2 as an ensemble.
   chain_fresh
   local N; new_persons
