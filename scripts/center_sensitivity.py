@@ -6,7 +6,7 @@ each offset, and prints for every run the MAE and the mean signed error per angl
 slope of each mean signed error on each axis (degrees per mm, a least-squares line through the
 runs and the centred one). A network trained on exactly centred crops (`--no-augment`) reads
 part of the pose from where the face lies in the crop: TZ on `test-f` turned 0.5 input pixels
-(2.3 mm) to the right reads yaw 1.8 degrees lower (trainer/README.md, session 24). Real head
+(2.3 mm) to the right reads yaw 1.8 degrees lower (docs/experiments.md, "The crop"). Real head
 centres are not known to a millimetre, so this is the number to look at before trusting a
 model on real frames.
 

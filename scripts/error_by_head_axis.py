@@ -7,7 +7,8 @@ removes one component at a time (or each person's mean of it) and decodes the co
 Euler angles again, printing pitch / yaw / roll MAE over all frames and at |yaw| >= 60. In the
 project convention (R = Rx(pitch) Ry(yaw) Rz(roll)), at roll 0, a nod error e at yaw y reads as a pitch error
 of e / cos(y) and a roll error of -e tan(y): that is where the uniform-pose miss lives
-(trainer/README.md, session 24: TZ's pitch MAE 2.11 would be 0.93 without its nod error).
+(docs/experiments.md, "The Euler coupling": TZ's pitch MAE 2.11 would be 0.93 without its nod
+error).
 
 usage: error_by_head_axis.py RUN/eval-DIR/predictions.csv
 """

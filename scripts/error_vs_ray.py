@@ -5,7 +5,7 @@ Fits each angle's signed error (eval's predictions.csv) linearly on the head cen
 and elevation (degrees off the optical axis, elevation positive below it as image y; from the dataset's labels.jsonl) and prints the
 slopes, degrees of error per degree of offset. A model that reads a head high or low in the
 image as a pitch shows a pitch slope on the elevation (the paper's planar crop: 0.085 on
-`test-f` for F2; `train --crop tilt`: 0.017 for T2; trainer/README.md, session 23).
+`test-f` for F2; `train --crop tilt`: 0.017 for T2; docs/experiments.md, "The crop").
 
 usage: error_vs_ray.py RUN/eval-DIR/predictions.csv DATA/labels.jsonl
 """

@@ -7,8 +7,9 @@ stage's *predicted* |yaw| (never the label): at or above THRESHOLD to the high s
 it to the low one. Prints pitch / roll / yaw MAE over all frames and by band of true |yaw|
 (0-30, 30-60, 60+), for the first stage alone, each specialist alone and both.
 
-Session 28 (trainer/README.md): specialists fine-tuned from X2 on |yaw| in 40..75 and in -50..50
-gain no more than training X2 further on every pose (X3), so `eval` has no cascade.
+Measured (docs/experiments.md, "Yaw-band specialists"): specialists fine-tuned from X2 on |yaw|
+in 40..75 and in -50..50 gain no more than training X2 further on every pose (X3), so `eval` has
+no cascade.
 
 usage: route_by_yaw.py FIRST.csv HIGH.csv LOW.csv [THRESHOLD ...]   (default 45 degrees)
 """

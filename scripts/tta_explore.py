@@ -7,7 +7,7 @@ degrees) is one `eval --center-offset DX,DY,DZ --roll R` whose predictions.csv i
 MAE of a set is computed from the cached predictions, averaged arithmetically per angle as
 `eval` averages its crops, so a set equal to eval's own (`--center-average 2.5 --roll-average 5`
 = `--grid 2.5 --rolls 0,-5,5`) gives eval's numbers. Choose settings on a set that is not the
-one you report (session 30 used `dev-f` for that).
+one you report (docs/experiments.md used `dev-f` for that).
 
     scripts/tta_explore.py --model R/X7 --data D/dev-f --grid 2.5 --rolls 0,-5,5
     scripts/tta_explore.py --model R/X7 --model R/W8 --data D/dev-f --grid 3.75 --n 3 --dz 0,-10,10
