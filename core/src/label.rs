@@ -6,9 +6,10 @@ use serde::{Deserialize, Serialize};
 use crate::camera::Intrinsics;
 use crate::pose::{Convention, EulerDeg, HeadPose, from_rows};
 
-/// The label of one generated frame. Angles are in degrees under `convention` (always the
-/// project's, [`Convention::PROJECT`], for frames this project writes); `rotation` carries the
-/// same pose as a matrix (rows, head to camera), so readers never need to trust the angles.
+/// The label of one frame. Angles are in degrees under `convention` ([`Convention::REPORTED`],
+/// Biwi's official one, for frames this project writes; older folders say `fanelli`);
+/// `rotation` carries the same pose as a matrix (rows, head to camera), the authority: readers
+/// take the angles they need from it ([`FrameLabel::euler_in`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FrameLabel {
     /// Frame index within the whole (unsharded) dataset.
@@ -44,10 +45,33 @@ pub struct FrameLabel {
     /// Expression weights used, by name (ICT meshes).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub expressions: Vec<(String, f32)>,
+    /// The head position the dataset itself gives, where it is not our head-frame origin
+    /// (Biwi's labelled centre). `center_mm` is then derived with the true rotation, so an
+    /// evaluation must place its crops from this point and a rotation estimate instead
+    /// ([`Anchor::our_centre`]): no label rotation may reach a network's input.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub anchor: Option<Anchor>,
+}
+
+/// A dataset's own head position and where that point lies in our head frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Anchor {
+    /// The position as the dataset gives it, camera frame, mm.
+    pub point_mm: [f64; 3],
+    /// The same point in our head frame, mm (Biwi: [`crate::pose::biwi_head_frame`]'s offset).
+    pub in_head_mm: [f64; 3],
+}
+
+impl Anchor {
+    /// Our head-frame origin for a head of rotation `rotation` (ours, head to camera):
+    /// `point - R in_head`.
+    pub fn our_centre(&self, rotation: &glam::DMat3) -> DVec3 {
+        DVec3::from_array(self.point_mm) - *rotation * DVec3::from_array(self.in_head_mm)
+    }
 }
 
 impl FrameLabel {
-    /// A label for a frame of `pose`: angles in the project convention computed from the matrix,
+    /// A label for a frame of `pose`: angles in [`Convention::REPORTED`] computed from the matrix,
     /// `center_px` the pinhole projection of the centre (zero behind the camera), seed 0 and no
     /// sensor, scene or expression records (callers fill those in).
     pub fn new(
@@ -58,7 +82,7 @@ impl FrameLabel {
         mesh: String,
         identity: u32,
     ) -> Self {
-        let e = Convention::PROJECT.from_matrix(&pose.rotation);
+        let e = Convention::REPORTED.from_matrix(&pose.rotation);
         let px = intrinsics.project(pose.center).unwrap_or_default();
         FrameLabel {
             id,
@@ -66,7 +90,7 @@ impl FrameLabel {
             pitch: e.pitch,
             yaw: e.yaw,
             roll: e.roll,
-            convention: Convention::PROJECT,
+            convention: Convention::REPORTED,
             rotation: pose.rotation_rows(),
             center_mm: pose.center.to_array(),
             center_px: px.to_array(),
@@ -78,6 +102,7 @@ impl FrameLabel {
             sensor: serde_json::Value::Null,
             scene: serde_json::Value::Null,
             expressions: Vec::new(),
+            anchor: None,
         }
     }
 
@@ -93,8 +118,13 @@ impl FrameLabel {
         }
     }
 
-    /// Angles in the project convention, computed from the matrix.
+    /// Angles in the project's internal convention (the networks' target), from the matrix.
     pub fn euler_project(&self) -> EulerDeg {
-        Convention::PROJECT.from_matrix(&self.pose().rotation)
+        self.euler_in(Convention::PROJECT)
+    }
+
+    /// Angles in `convention`, from the matrix.
+    pub fn euler_in(&self, convention: Convention) -> EulerDeg {
+        convention.from_matrix(&self.pose().rotation)
     }
 }

@@ -8,12 +8,22 @@
 //!
 //! **Pose**: a rotation `R` and centre `c` with `p_cam = R p_head + c`, exactly as Biwi's
 //! `pose.txt` (rows of `R`, then `c`), so the face direction in the camera frame is `-R[:, 2]`.
+//! The matrix is the authority; angles are a way of showing it.
 //!
-//! **Euler convention of the project** ([`Convention::Fanelli`], Biwi `pose.bin`):
-//! `R = Rx(pitch) * Ry(yaw) * Rz(roll)`, degrees, active right-handed rotations about the camera
-//! axes. Negative pitch looks up, positive yaw turns the face towards image-left (the subject's
-//! right), positive roll tilts the head clockwise in the image. The other conventions found in
-//! the literature are available for comparison (datasets.md 1.7).
+//! **Angles shown to users** ([`Convention::REPORTED`], [`Convention::Biwi`]): Biwi's official
+//! convention `R = Rz(roll) Ry(yaw) Rx(pitch)`, degrees, the one every published Biwi table is
+//! computed in (datasets.md 1.6-1.7). Labels, `pose.bin` files, eval tables, reports and
+//! predictions all use it.
+//!
+//! **Angles inside** ([`Convention::PROJECT`], [`Convention::Fanelli`]): the generator samples
+//! poses as, and the networks regress, the angles of `R = Rx(pitch) Ry(yaw) Rz(roll)`. The two
+//! agree to first order (negative pitch looks up, positive yaw turns the face towards
+//! image-left, positive roll tilts the head clockwise in the image) and differ at second order
+//! (12 degrees of roll at pitch -20, yaw 33). This one is kept inside because seeded datasets and
+//! trained networks are defined by it; the two meet only through the matrix.
+//!
+//! **Biwi's head frame** is not ours: its origin (the centre its labels give) and axes are
+//! related to ours by [`biwi_head_frame`], measured from Biwi's own template mesh.
 
 use glam::{DMat3, DVec3};
 use serde::{Deserialize, Serialize};
@@ -46,7 +56,11 @@ impl EulerDeg {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Convention {
-    /// The project's convention, Fanelli's `pose.bin`: `M = Rx(pitch) Ry(yaw) Rz(roll)`.
+    /// Biwi's official labels (`db_annotations` `pose.bin`, every published Biwi table):
+    /// `M = Rz(roll) Ry(yaw) Rx(pitch)`, M the rows of `pose.txt`.
+    Biwi,
+    /// Fanelli's demo package `pose.bin`, and the generator's sampling and the networks'
+    /// target: `M = Rx(pitch) Ry(yaw) Rz(roll)`.
     Fanelli,
     /// deep-head-pose / Hopenet / FSA-Net on `pose.txt` rows: `M = Rx(-pitch) Ry(yaw) Rz(roll)`.
     DeepHeadPose,
@@ -55,13 +69,21 @@ pub enum Convention {
 }
 
 impl Convention {
-    /// The convention of every label this project writes.
+    /// The angles the generator samples and the networks regress (see the module notes).
     pub const PROJECT: Convention = Convention::Fanelli;
+    /// The convention of every angle the project shows or writes: labels, `pose.bin`, tables,
+    /// reports, predictions.
+    pub const REPORTED: Convention = Convention::Biwi;
 
     pub fn describe(&self) -> &'static str {
         match self {
+            Convention::Biwi => {
+                "biwi: R = Rz(roll) Ry(yaw) Rx(pitch), degrees, p_cam = R p_head + c (Biwi's \
+                 official labels)"
+            }
             Convention::Fanelli => {
-                "fanelli: R = Rx(pitch) Ry(yaw) Rz(roll), degrees, p_cam = R p_head + c (Biwi pose.bin)"
+                "fanelli: R = Rx(pitch) Ry(yaw) Rz(roll), degrees, p_cam = R p_head + c (Fanelli's \
+                 demo pose.bin)"
             }
             Convention::DeepHeadPose => {
                 "deep-head-pose: R = Rx(-pitch) Ry(yaw) Rz(roll), degrees (Hopenet, FSA-Net on pose.txt)"
@@ -80,6 +102,7 @@ impl Convention {
             e.roll.to_radians(),
         );
         match self {
+            Convention::Biwi => rz(r) * ry(y) * rx(p),
             Convention::Fanelli => rx(p) * ry(y) * rz(r),
             Convention::DeepHeadPose => rx(-p) * ry(y) * rz(r),
             Convention::DeepHeadPoseOld => rz(r) * ry(y) * rx(-p),
@@ -91,6 +114,11 @@ impl Convention {
         // glam is column-major: m.col(j)[i] is M_ij.
         let at = |i: usize, j: usize| m.col(j)[i];
         let (p, y, r) = match self {
+            Convention::Biwi => (
+                at(2, 1).atan2(at(2, 2)),
+                (-at(2, 0)).clamp(-1.0, 1.0).asin(),
+                at(1, 0).atan2(at(0, 0)),
+            ),
             Convention::Fanelli => (
                 (-at(1, 2)).atan2(at(2, 2)),
                 at(0, 2).clamp(-1.0, 1.0).asin(),
@@ -126,14 +154,65 @@ fn rz(a: f64) -> DMat3 {
     DMat3::from_rotation_z(a)
 }
 
-/// Biwi's head centre in the project's head frame (mm; origin the midpoint of the eyeball
-/// centres, y down, z from the face to the back of the head). Biwi's ground truth puts its centre
-/// lower on the face and deeper than our origin: rendered at the three fixture frames' labelled
-/// poses, ICT heads match the real depth best with the rotation as labelled and the face 26-27 px
-/// (41-43 mm) higher in the image and ~12 mm nearer (`scripts/frame_offset.py`, one subject).
-/// Biwi labels are moved to our origin when read and back when written, so crops of real and
-/// generated frames centre on the same point of the head.
-pub const BIWI_CENTRE_IN_HEAD_FRAME: DVec3 = DVec3::new(0.0, 42.0, 12.0);
+/// A rigid map from another head frame into ours: `p_ours = rotation * p_other + offset` (mm),
+/// `offset` being where the other frame's origin lies in ours.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrameMap {
+    pub rotation: DMat3,
+    pub offset: DVec3,
+}
+
+impl FrameMap {
+    /// The pose of our head frame, given the pose `other` of the mapped frame
+    /// (`p_cam = M p_other + c`): `R = M Q^T`, `c' = c - R b`.
+    pub fn to_ours(&self, other: &HeadPose) -> HeadPose {
+        let rotation = other.rotation * self.rotation.transpose();
+        HeadPose {
+            rotation,
+            center: other.center - rotation * self.offset,
+        }
+    }
+
+    /// The pose of the mapped frame, given ours: `M = R Q`, `c = c' + R b`.
+    pub fn from_ours(&self, ours: &HeadPose) -> HeadPose {
+        HeadPose {
+            rotation: ours.rotation * self.rotation,
+            center: ours.head_to_camera(self.offset),
+        }
+    }
+
+    /// Where the mapped frame's origin (e.g. Biwi's labelled head centre, `c`) puts ours for a
+    /// head of rotation `rotation` (ours): the crop anchor `c - R b`. No label's rotation may
+    /// come in here on real frames: it is called with a network's own estimate.
+    pub fn our_centre(&self, other_origin: DVec3, rotation: &DMat3) -> DVec3 {
+        other_origin - *rotation * self.offset
+    }
+}
+
+/// Biwi's head frame in ours, measured from Biwi's template of subject F01
+/// (`fixtures/biwi/hpdb/01.obj`, in the frame its labels describe) with
+/// `gen head-frame --mesh 01.obj --ict meshes/ict-facekit`: the ICT narrow face, its identity
+/// shape fitted too, placed into the template by point-to-plane ICP. Biwi's labelled centre sits
+/// inside the head, below and behind our origin (the eyeball midpoint), and Biwi's axes are
+/// turned slightly from ours; both matter, since a network reads pose from where a crop sits
+/// (about 0.5 degrees a mm) and any rotation between the frames is a bias of every label.
+pub fn biwi_head_frame() -> FrameMap {
+    FrameMap {
+        rotation: from_rotation_vector_deg(BIWI_FRAME_ROTATION_VECTOR_DEG),
+        offset: BIWI_FRAME_OFFSET_MM,
+    }
+}
+
+/// [`biwi_head_frame`]'s rotation, as a rotation vector in degrees: 2.5 degrees, nearly all
+/// about x (Biwi's axes are pitched 2.48 degrees up against ours: a network that reads our
+/// frame's pose reads Biwi's labels' pitch that much off unless the frames are mapped). The fit
+/// behind it matched 88 % of the narrow face at a median point-to-plane distance of 0.74 mm
+/// (90th percentile 1.92 mm); the neutral face alone, without its identity shape, gives
+/// (-3.01, 0.47, 0.38) degrees at 1.53 mm.
+pub const BIWI_FRAME_ROTATION_VECTOR_DEG: DVec3 = DVec3::new(-2.4848, 0.2799, 0.0693);
+/// [`biwi_head_frame`]'s offset: Biwi's centre in our head frame, mm (inside the head, 37 mm
+/// below and 14 mm behind the eyeball midpoint).
+pub const BIWI_FRAME_OFFSET_MM: DVec3 = DVec3::new(0.158, 37.239, 13.805);
 
 /// A rigid head pose: `p_cam = rotation * p_head + center` (mm).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -171,14 +250,14 @@ impl HeadPose {
             center: self.head_to_camera(p),
         }
     }
-    /// A Biwi ground-truth pose (centre: Biwi's head centre) as a project pose (centre: the
-    /// head-frame origin).
-    pub fn from_biwi_centre(&self) -> HeadPose {
-        self.recentred(-BIWI_CENTRE_IN_HEAD_FRAME)
+    /// A Biwi ground-truth pose (Biwi's head frame and centre) as the pose of our head frame
+    /// ([`biwi_head_frame`]).
+    pub fn from_biwi_frame(&self) -> HeadPose {
+        biwi_head_frame().to_ours(self)
     }
-    /// A project pose as Biwi's ground truth would give it (centre: Biwi's head centre).
-    pub fn to_biwi_centre(&self) -> HeadPose {
-        self.recentred(BIWI_CENTRE_IN_HEAD_FRAME)
+    /// A pose of our head frame as Biwi's ground truth would give it.
+    pub fn to_biwi_frame(&self) -> HeadPose {
+        biwi_head_frame().from_ours(self)
     }
 }
 
@@ -246,7 +325,8 @@ mod tests {
     use super::*;
     use proptest::prelude::*;
 
-    const ALL: [Convention; 3] = [
+    const ALL: [Convention; 4] = [
+        Convention::Biwi,
         Convention::Fanelli,
         Convention::DeepHeadPose,
         Convention::DeepHeadPoseOld,
@@ -269,6 +349,12 @@ mod tests {
         let a = Convention::DeepHeadPose.from_matrix(&m);
         let b = Convention::Fanelli.from_matrix(&m);
         let c = Convention::DeepHeadPoseOld.from_matrix(&m);
+        let official = Convention::Biwi.from_matrix(&m);
+        // datasets.md 1.7: equal to the official pose.bin and POSEidon's angles.txt.
+        assert!(
+            close(official, EulerDeg::new(-0.640, 9.314, -6.413), 2e-3),
+            "{official:?}"
+        );
         assert!(
             close(a, EulerDeg::new(-0.405, 9.327, -6.394), 2e-3),
             "{a:?}"
@@ -312,6 +398,32 @@ mod tests {
     }
 
     #[test]
+    fn official_convention_vectors_and_their_distance_from_the_demo_convention() {
+        // datasets.md 1.6-1.7: 12/00054 official (pitch, yaw, roll).
+        let official = EulerDeg::new(-19.847, 33.283, -3.160);
+        let m = Convention::Biwi.to_matrix(official);
+        // The official decoding: pitch = atan2(M21, M22), yaw = -asin(M20), roll = atan2(M10, M00).
+        let at = |i: usize, j: usize| m.col(j)[i];
+        assert!((at(2, 1).atan2(at(2, 2)).to_degrees() - official.pitch).abs() < 1e-9);
+        assert!(((-at(2, 0)).asin().to_degrees() - official.yaw).abs() < 1e-9);
+        assert!((at(1, 0).atan2(at(0, 0)).to_degrees() - official.roll).abs() < 1e-9);
+        // The same matrix in the demo convention: about 12 degrees of roll away (the issue's
+        // measured gap at this frame), so a decoder in the wrong convention cannot pass.
+        let demo = Convention::Biwi.convert(official, Convention::Fanelli);
+        assert!(
+            (demo.roll - official.roll).abs() > 10.0,
+            "{demo:?} vs {official:?}"
+        );
+        // Fanelli's demo frame 00100: demo (-26.46, 19.15, 6.16) is official (-25.94, 19.86, -3.00).
+        let demo_00100 = EulerDeg::new(-26.455, 19.148, 6.157);
+        let off = Convention::Fanelli.convert(demo_00100, Convention::Biwi);
+        assert!(
+            close(off, EulerDeg::new(-25.941, 19.862, -3.002), 2e-3),
+            "{off:?}"
+        );
+    }
+
+    #[test]
     fn frontal_face_looks_at_the_camera_and_negative_pitch_looks_up() {
         let front = HeadPose::from_euler(EulerDeg::default(), DVec3::new(0.0, 0.0, 1000.0));
         assert!((front.face_direction() - DVec3::new(0.0, 0.0, -1.0)).length() < 1e-12);
@@ -337,20 +449,23 @@ mod tests {
     }
 
     proptest! {
-        /// Biwi's centre and ours are the same rigid point of the head in every pose: the
-        /// conversion round-trips, keeps the rotation, and moves the centre by the offset's length.
+        /// Biwi's frame and ours are rigidly attached to the head: the map round-trips, keeps
+        /// the rotation between the two frames in every pose, and puts Biwi's centre at the
+        /// measured head-frame point.
         #[test]
-        fn biwi_centre_conversion_is_rigid_and_round_trips(
+        fn biwi_frame_conversion_is_rigid_and_round_trips(
             p in -89.0f64..89.0, y in -89.0f64..89.0, r in -179.0f64..179.0,
             cx in -300.0f64..300.0, cy in -300.0f64..300.0, cz in 400.0f64..2000.0,
         ) {
+            let map = biwi_head_frame();
             let ours = HeadPose::from_euler(EulerDeg::new(p, y, r), DVec3::new(cx, cy, cz));
-            let biwi = ours.to_biwi_centre();
-            prop_assert_eq!(biwi.rotation, ours.rotation);
-            let moved = (biwi.center - ours.center).length();
-            prop_assert!((moved - BIWI_CENTRE_IN_HEAD_FRAME.length()).abs() < 1e-9);
-            prop_assert!((biwi.center - ours.head_to_camera(BIWI_CENTRE_IN_HEAD_FRAME)).length() < 1e-9);
-            prop_assert!((biwi.from_biwi_centre().center - ours.center).length() < 1e-9);
+            let biwi = ours.to_biwi_frame();
+            prop_assert!(geodesic_deg(&(ours.rotation.transpose() * biwi.rotation), &map.rotation) < 1e-9);
+            prop_assert!((biwi.center - ours.head_to_camera(map.offset)).length() < 1e-9);
+            let back = biwi.from_biwi_frame();
+            prop_assert!(geodesic_deg(&back.rotation, &ours.rotation) < 1e-9);
+            prop_assert!((back.center - ours.center).length() < 1e-9);
+            prop_assert!((map.our_centre(biwi.center, &ours.rotation) - ours.center).length() < 1e-9);
         }
 
         #[test]

@@ -8,6 +8,7 @@ pub mod frame;
 #[cfg(feature = "wgpu")]
 pub mod gpu;
 pub mod head;
+pub mod head_fit;
 pub mod ict;
 pub mod layout;
 pub mod mesh;

@@ -43,6 +43,28 @@ enum Command {
     Stats(StatsArgs),
     /// Write a false-colour montage PNG of the first frames of a dataset (holes in magenta).
     Preview(PreviewArgs),
+    /// Measure where a mesh's own frame sits in the project's head frame: the ICT narrow face
+    /// (with its identity shape) is fitted into the mesh by point-to-plane ICP. Prints the
+    /// rotation and offset and writes a head_frame.json with --out.
+    HeadFrame(HeadFrameArgs),
+}
+
+#[derive(Debug, Args)]
+struct HeadFrameArgs {
+    /// The mesh (.obj, .gltf, .glb) in millimetres, in the frame to measure (e.g. Biwi's
+    /// template hpdb/01.obj, in the frame its labels describe). Its axes must be roughly ours
+    /// (+x the subject's left, +y the chin, +z the back of the head).
+    #[arg(long)]
+    mesh: PathBuf,
+    /// The ICT FaceKit folder (FaceXModel/ or its parent) whose narrow face is fitted.
+    #[arg(long, env = "HEADPOSE_ICT")]
+    ict: PathBuf,
+    /// Fit the neutral face alone, not its identity shape too.
+    #[arg(long)]
+    rigid_only: bool,
+    /// Write the fit as head_frame.json (`mesh_to_head`, a 4x4 row-major, mm) to this file.
+    #[arg(long)]
+    out: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]
@@ -241,8 +263,31 @@ fn run() -> Result<()> {
             println!("wrote {}", p.out.display());
             Ok(())
         }
+        Some(Command::HeadFrame(h)) => head_frame(&h),
         None => gen_dataset(cli.generate),
     }
+}
+
+fn head_frame(h: &HeadFrameArgs) -> Result<()> {
+    use headgen::head_fit::{FitOptions, fit_frame, initial_guess};
+    let mesh = headgen::mesh::Mesh::load_file_coordinates(&h.mesh)
+        .with_context(|| format!("reading --mesh {}", h.mesh.display()))?;
+    let ict = headgen::ict::IctModel::load(&h.ict)
+        .with_context(|| format!("reading the ICT FaceKit at --ict {}", h.ict.display()))?;
+    let opts = FitOptions {
+        initial: initial_guess(&mesh, &ict),
+        identity: !h.rigid_only,
+        ..FitOptions::default()
+    };
+    let fit = fit_frame(&mesh, &ict, &opts);
+    println!("{}", fit.describe());
+    if let Some(out) = &h.out {
+        let json = serde_json::to_string_pretty(&fit.head_frame_json(&h.mesh))?;
+        headpose_core::files::write_atomic(out, json.as_bytes())
+            .with_context(|| format!("writing {}", out.display()))?;
+        println!("wrote {}", out.display());
+    }
+    Ok(())
 }
 
 fn parse_identities(s: &str) -> Result<std::ops::Range<u32>> {

@@ -114,8 +114,9 @@ impl Mesh {
         Ok(())
     }
 
-    /// Load an OBJ or glTF/GLB file and bring it into the head frame.
-    pub fn load(path: &Path, frame: MeshFrame) -> Result<Mesh, MeshError> {
+    /// Load an OBJ or glTF/GLB file in its own coordinates (no unit or axis change): for meshes
+    /// whose frame is measured rather than assumed, such as Biwi's templates ([`crate::head_fit`]).
+    pub fn load_file_coordinates(path: &Path) -> Result<Mesh, MeshError> {
         if !path.exists() {
             return Err(MeshError::NotFound(path.into()));
         }
@@ -128,12 +129,18 @@ impl Mesh {
             "gltf" | "glb" => load_gltf_raw(path)?,
             _ => return Err(MeshError::UnsupportedFormat(path.into())),
         };
-        let mut mesh = Mesh {
+        let mesh = Mesh {
             positions,
             triangles,
             materials,
         };
         mesh.validate(path)?;
+        Ok(mesh)
+    }
+
+    /// Load an OBJ or glTF/GLB file and bring it into the head frame.
+    pub fn load(path: &Path, frame: MeshFrame) -> Result<Mesh, MeshError> {
+        let mut mesh = Mesh::load_file_coordinates(path)?;
         let origin = match frame.origin {
             Some(o) => Vec3::from_array(o),
             None => {

@@ -5,9 +5,10 @@
 //! - `frame_XXXXX_pose.txt`: [`read_pose_txt`], [`parse_pose_txt`], [`write_pose_txt`];
 //! - `frame_XXXXX_pose.bin`: [`read_pose_bin`], [`parse_pose_bin`], [`write_pose_bin`].
 //!
-//! Poses follow the project's conventions ([`headpose_core::pose`]): `pose.txt` rows are the
-//! rotation `R` with `p_cam = R p_head + c`, and `pose.bin` angles are Fanelli's
-//! `R = Rx(pitch) Ry(yaw) Rz(roll)`, which is [`Convention::Fanelli`], the project convention.
+//! Poses follow Biwi's own definitions ([`headpose_core::pose`], datasets.md 1.5-1.7):
+//! `pose.txt` rows are the rotation `R` with `p_cam = R p_head + c` (the authority), and official
+//! `pose.bin` angles are `R = Rz(roll) Ry(yaw) Rx(pitch)`, [`Convention::Biwi`]. Both are in
+//! Biwi's head frame; [`headpose_core::biwi_head_frame`] maps them to ours.
 
 use std::path::Path;
 
@@ -264,10 +265,17 @@ pub fn write_pose_bin(center_mm: DVec3, euler: EulerDeg) -> Vec<u8> {
     .collect()
 }
 
-/// The pose of a `pose.bin` as a [`HeadPose`] (the angles are [`Convention::Fanelli`]).
+/// The pose of an official `pose.bin` as a [`HeadPose`] (the angles are Biwi's official
+/// convention, [`Convention::Biwi`]; a demo-package `pose.bin` decodes with
+/// [`pose_from_bin_in`] and [`Convention::Fanelli`]).
 pub fn pose_from_bin(center_mm: DVec3, euler: EulerDeg) -> HeadPose {
+    pose_from_bin_in(center_mm, euler, Convention::Biwi)
+}
+
+/// The pose of a `pose.bin` whose angles are in `convention`.
+pub fn pose_from_bin_in(center_mm: DVec3, euler: EulerDeg, convention: Convention) -> HeadPose {
     HeadPose {
-        rotation: Convention::Fanelli.to_matrix(euler),
+        rotation: convention.to_matrix(euler),
         center: center_mm,
     }
 }

@@ -68,17 +68,14 @@ impl BiwiWriter {
         })
     }
 
-    /// Write `frame_XXXXX_depth.bin` and `frame_XXXXX_pose.txt`; `pose` is a project pose (centre
-    /// at the head-frame origin), written with Biwi's head centre as Biwi's files have it.
+    /// Write `frame_XXXXX_depth.bin` and `frame_XXXXX_pose.txt`; `pose` is a pose of our head
+    /// frame, written in Biwi's head frame (its centre and axes) as Biwi's files have it.
     pub fn write_frame(&mut self, frame: u32, depth: &DepthImage, pose: &HeadPose) -> Result<()> {
         let depth_path = self.dir.join(format!("frame_{frame:05}_depth.bin"));
         check_size(depth, &self.intrinsics, &depth_path)?;
         write(&depth_path, &write_depth_bin(depth))?;
         let pose_path = self.dir.join(format!("frame_{frame:05}_pose.txt"));
-        write(
-            &pose_path,
-            write_pose_txt(&pose.to_biwi_centre()).as_bytes(),
-        )?;
+        write(&pose_path, write_pose_txt(&pose.to_biwi_frame()).as_bytes())?;
         self.frames += 1;
         Ok(())
     }

@@ -654,11 +654,11 @@ pub fn relative_to_first(rotations: &[DMat3]) -> Vec<DMat3> {
     rotations.iter().map(|r| r0t * *r).collect()
 }
 
-/// [`relative_to_first`] as project-convention angles.
+/// [`relative_to_first`] as reported angles ([`Convention::REPORTED`]).
 pub fn relative_euler(rotations: &[DMat3]) -> Vec<EulerDeg> {
     relative_to_first(rotations)
         .iter()
-        .map(|r| Convention::PROJECT.from_matrix(r))
+        .map(|r| Convention::REPORTED.from_matrix(r))
         .collect()
 }
 

@@ -1,5 +1,7 @@
-//! Test vectors on the real Biwi frames in `shared/fixtures/biwi/fanelli_demo` (datasets.md §4.2),
-//! and the one real `pose.txt` vector (seq 12, frame 00003, datasets.md §1.5 / §1.7).
+//! Test vectors on the real Biwi frames in `shared/fixtures/biwi/hpdb` (datasets.md §4.2: the
+//! depth of `11/` is the frames of §4.2; their `angles` below are the demo package's, the same
+//! matrices as the official labels), and the one real `pose.txt` vector (seq 12, frame 00003,
+//! datasets.md §1.5 / §1.7).
 
 mod common;
 use common::fixture_dir;
@@ -186,25 +188,28 @@ fn pose_bin_vectors_of_the_fixture() {
         for (got, want) in c.to_array().iter().zip(v.centre) {
             assert!((got - want).abs() < 6e-4, "{} centre {c}", v.frame);
         }
-        for (got, want) in e.as_array().iter().zip(v.angles) {
-            assert!((got - want).abs() < 6e-4, "{} angles {e:?}", v.frame);
-        }
         let uv = k.project(c).unwrap();
         assert!(
             (uv.x - v.centre_px[0]).abs() < 6e-4 && (uv.y - v.centre_px[1]).abs() < 6e-4,
             "{} centre projects to {uv}",
             v.frame
         );
-        // Fanelli's angles are the project convention: R = Rx Ry Rz.
-        let m = Convention::Fanelli.to_matrix(e);
+        // Official angles: R = Rz(roll) Ry(yaw) Rx(pitch), the matrix of the demo's angles under
+        // its own R = Rx Ry Rz, which is the convention-C reading with pitch's sign flipped.
+        let m = Convention::Biwi.to_matrix(e);
         for (g, w) in rows(&m)[0].iter().zip(v.row0) {
             assert!((g - w).abs() < 6e-4, "{} row 0 {:?}", v.frame, rows(&m)[0]);
         }
-        let a = Convention::DeepHeadPose.from_matrix(&m);
-        assert!((a.pitch + e.pitch).abs() < 1e-9 && (a.yaw - e.yaw).abs() < 1e-9);
-        let c_ = Convention::DeepHeadPoseOld.from_matrix(&m);
-        for (g, w) in c_.as_array().iter().zip(v.conv_c) {
-            assert!((g - w).abs() < 2e-3, "{} convention C {c_:?}", v.frame);
+        let demo = Convention::Fanelli.from_matrix(&m);
+        for (g, w) in demo.as_array().iter().zip(v.angles) {
+            assert!((g - w).abs() < 1e-3, "{} demo angles {demo:?}", v.frame);
+        }
+        for (g, w) in e
+            .as_array()
+            .iter()
+            .zip([-v.conv_c[0], v.conv_c[1], v.conv_c[2]])
+        {
+            assert!((g - w).abs() < 2e-3, "{} official {e:?}", v.frame);
         }
         // The pose.bin the writer makes is the original, bit for bit.
         let original = std::fs::read(&path).unwrap();
@@ -236,11 +241,19 @@ fn pose_txt_vector_of_sequence_12_frame_3() {
             .zip(w)
             .all(|(a, b)| (a - b).abs() < 2e-3)
     };
+    // The official convention (datasets.md 1.7: equal to the official pose.bin).
     assert!(
-        close(pose.euler(), [0.405, 9.327, -6.394]),
+        close(
+            Convention::Biwi.from_matrix(&pose.rotation),
+            [-0.640, 9.314, -6.413]
+        ),
         "{:?}",
-        pose.euler()
+        Convention::Biwi.from_matrix(&pose.rotation)
     );
+    assert!(close(
+        Convention::Fanelli.from_matrix(&pose.rotation),
+        [0.405, 9.327, -6.394]
+    ));
     assert!(close(
         Convention::DeepHeadPose.from_matrix(&pose.rotation),
         [-0.405, 9.327, -6.394]
@@ -251,4 +264,43 @@ fn pose_txt_vector_of_sequence_12_frame_3() {
     ));
     // The writer reproduces that text.
     assert_eq!(write_pose_txt(&pose), text);
+}
+
+#[test]
+fn official_pose_bin_and_pose_txt_read_to_the_same_matrix_on_every_shared_frame() {
+    let Some(hpdb) = common::hpdb_dir() else {
+        return;
+    };
+    let mut checked = 0;
+    for seq in ["01", "11"] {
+        let dir = hpdb.join(seq);
+        let mut names: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
+            .filter(|n| n.ends_with("_pose.bin"))
+            .collect();
+        names.sort();
+        for n in names {
+            let (c, e) = read_pose_bin(dir.join(&n)).unwrap();
+            let bin = headpose_realdata::biwi::pose_from_bin(c, e);
+            let txt = read_pose_txt(dir.join(n.replace("_pose.bin", "_pose.txt"))).unwrap();
+            let g = headpose_core::pose::geodesic_deg(&bin.rotation, &txt.rotation);
+            assert!(
+                g < 1e-3,
+                "{seq}/{n}: pose.bin and pose.txt {g} degrees apart"
+            );
+            assert!(
+                (bin.center - txt.center).length() < 1e-3,
+                "{seq}/{n}: centres"
+            );
+            // The demo convention's reading of the same numbers is another matrix.
+            let demo = Convention::Fanelli.to_matrix(e);
+            let off = headpose_core::pose::geodesic_deg(&demo, &txt.rotation);
+            if e.pitch.abs() > 5.0 && e.yaw.abs() > 5.0 {
+                assert!(off > 1.0, "{seq}/{n}: demo reading only {off} degrees off");
+            }
+            checked += 1;
+        }
+    }
+    assert_eq!(checked, 6, "01/00004-00006 and 11/00100-00300");
 }

@@ -58,7 +58,8 @@ fn fixture_folder_opens_as_a_single_sequence() {
     let ds = BiwiDataset::open(&dir).unwrap();
     assert_eq!(ds.layout, BiwiLayout::SingleFolder);
     assert_eq!(ds.sequences.len(), 1);
-    assert_eq!(ds.sequences[0].id, None);
+    // The fixture folder is named 11: sequence 11 (M05).
+    assert_eq!(ds.sequences[0].id, Some(11));
     assert!(ds.sequences[0].calibration_from_file);
     let frames: Vec<u32> = ds.frames().map(|f| f.frame).collect();
     assert_eq!(frames, vec![100, 200, 300]);
@@ -74,21 +75,35 @@ fn fixture_folder_opens_as_a_single_sequence() {
         .zip(&labels)
         .zip(want_px.iter().zip(want_angles))
     {
-        assert_eq!(f.pose_source, PoseSource::Bin);
-        assert_eq!(l.convention, Convention::PROJECT);
+        // pose.txt is read where it exists (the matrix is the authority).
+        assert_eq!(f.pose_source, PoseSource::Txt);
+        assert_eq!(l.convention, Convention::REPORTED);
         // datasets.md's vectors are Biwi's centre (`pose`); the label is at our origin.
         let c = Intrinsics::KINECT_V1.project(f.pose.center).unwrap();
         assert!((c.x - px.0).abs() < 1e-3 && (c.y - px.1).abs() < 1e-3);
-        let ours = f.pose.from_biwi_centre().center;
+        let ours = f.pose.from_biwi_frame().center;
         assert!((DVec3::from_array(l.center_mm) - ours).length() < 1e-9);
         assert!(
             l.center_px[1] < px.1 - 20.0,
             "our origin is higher on the face than Biwi's centre"
         );
+        // The vectors are the demo package's angles of the same matrices; the frame's own
+        // angles are Biwi's official ones of its matrix, the label's those of our head frame.
+        let demo = Convention::Fanelli.from_matrix(&f.pose.rotation);
         assert!(
-            (l.pitch - a.0).abs() < 1e-3
-                && (l.yaw - a.1).abs() < 1e-3
-                && (l.roll - a.2).abs() < 1e-3
+            (demo.pitch - a.0).abs() < 1e-3
+                && (demo.yaw - a.1).abs() < 1e-3
+                && (demo.roll - a.2).abs() < 1e-3,
+            "{demo:?}"
+        );
+        let official = Convention::Fanelli.convert(EulerDeg::new(a.0, a.1, a.2), Convention::Biwi);
+        let e = f.euler();
+        assert!((e.pitch - official.pitch).abs() < 1e-3 && (e.roll - official.roll).abs() < 1e-3);
+        let ours = Convention::REPORTED.from_matrix(&f.pose.from_biwi_frame().rotation);
+        assert!((l.pitch - ours.pitch).abs() < 1e-9 && (l.roll - ours.roll).abs() < 1e-9);
+        assert!(
+            l.anchor
+                .is_some_and(|an| an.point_mm == f.pose.center.to_array())
         );
         assert_eq!(l.intrinsics, Intrinsics::KINECT_V1);
         assert!(l.file.ends_with("_depth.bin"));
@@ -96,7 +111,7 @@ fn fixture_folder_opens_as_a_single_sequence() {
         assert!(
             geodesic_deg(
                 &l.pose().rotation,
-                &Convention::PROJECT.to_matrix(l.euler())
+                &Convention::REPORTED.to_matrix(l.euler())
             ) < 1e-9
         );
         let s = ds.load(f).unwrap();
@@ -144,8 +159,8 @@ fn biwi_export_load_round_trip_in_every_accepted_layout() {
             for (f, (_, d, p)) in s.frames.iter().zip(&frames) {
                 assert_eq!(f.pose_source, PoseSource::Txt);
                 // The files hold Biwi's centre; the pose read back, moved to our origin, is p.
-                assert_pose_close(&f.pose, &p.to_biwi_centre(), 1e-3, 1e-3);
-                assert_pose_close(&f.pose.from_biwi_centre(), p, 1e-3, 1e-3);
+                assert_pose_close(&f.pose, &p.to_biwi_frame(), 1e-3, 1e-3);
+                assert_pose_close(&f.pose.from_biwi_frame(), p, 1e-3, 1e-3);
                 assert_eq!(&f.load_depth().unwrap(), d);
                 let l = f.label(&ds.root);
                 assert_eq!(
@@ -517,7 +532,7 @@ fn single_frames_open_from_their_depth_file() {
         (f.sequence, f.frame, f.pose_source),
         (Some(12), 7, PoseSource::Txt)
     );
-    assert_pose_close(&f.pose.from_biwi_centre(), &p, 1e-9, 1e-9);
+    assert_pose_close(&f.pose.from_biwi_frame(), &p, 1e-9, 1e-9);
     // Errors name the file.
     let e = biwi::open_frame(seq.join("frame_00008_depth.bin"), None).unwrap_err();
     assert!(e.to_string().contains("frame_00008_depth.bin"), "{e}");

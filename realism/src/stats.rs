@@ -437,12 +437,12 @@ pub fn frame_stats(depth: &DepthImage, k: &Intrinsics, center_mm: DVec3) -> Fram
 /// [`frame_stats`] of a labelled frame (generated, or real through the Biwi loader), with its
 /// intrinsics and the head centre as Biwi's ground truth places it (kinect.md Part 3 and 4 use
 /// Biwi's centre; a label's centre is the project's head-frame origin, see
-/// [`headpose_core::BIWI_CENTRE_IN_HEAD_FRAME`]).
+/// [`headpose_core::biwi_head_frame`]).
 pub fn label_frame_stats(depth: &DepthImage, label: &FrameLabel) -> FrameStats {
     frame_stats(
         depth,
         &label.intrinsics,
-        label.pose().to_biwi_centre().center,
+        label.pose().to_biwi_frame().center,
     )
 }
 

@@ -7,7 +7,7 @@ use headpose_core::{DepthImage, Intrinsics};
 use headpose_realism::{FrameStats, frame_stats, summarise};
 
 fn fixtures() -> Option<PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/fixtures/biwi/fanelli_demo");
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/fixtures/biwi/hpdb/11");
     if dir.is_dir() {
         Some(dir)
     } else {
@@ -194,7 +194,7 @@ fn dataset_round_trip_compares_equal() {
         std::fs::create_dir_all(path.parent().unwrap()).unwrap();
         d.write_png(&path).unwrap();
         // A label carries the project's origin; the statistics move it back to Biwi's centre.
-        let pose = HeadPose::from_euler(e, c).from_biwi_centre();
+        let pose = headpose_realdata::biwi::pose_from_bin(c, e).from_biwi_frame();
         let label = FrameLabel::new(i as u64, file, &pose, k, "biwi".into(), 0);
         labels += &serde_json::to_string(&label).unwrap();
         labels.push('\n');

@@ -90,14 +90,17 @@ fn gen_writes_a_labelled_dataset() {
             (median - z).abs() < 200.0,
             "frame {i}: median depth {median}, centre z {z}"
         );
-        // Angles and matrix agree; ranges are the defaults.
-        let e = l.euler_project();
+        // Angles (Biwi's official convention) and matrix agree; the sampled angles (the
+        // internal convention) lie in the default ranges.
+        assert_eq!(l.convention, headpose_core::Convention::REPORTED);
+        let e = l.euler_in(l.convention);
         assert!(
             (e.pitch - l.pitch).abs() < 1e-6
                 && (e.yaw - l.yaw).abs() < 1e-6
                 && (e.roll - l.roll).abs() < 1e-6
         );
-        assert!(l.pitch.abs() <= 60.0 && l.yaw.abs() <= 75.0 && l.roll.abs() <= 50.0);
+        let s = l.euler_project();
+        assert!(s.pitch.abs() <= 60.0 && s.yaw.abs() <= 75.0 && s.roll.abs() <= 50.0);
         let uv = l.intrinsics.project(l.pose().center).unwrap();
         assert!((uv.x - l.center_px[0]).abs() < 1e-6 && (uv.y - l.center_px[1]).abs() < 1e-6);
         assert!(l.identity < 100 && l.mesh.starts_with("default:"));

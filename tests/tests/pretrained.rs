@@ -6,6 +6,14 @@ use std::path::Path;
 
 use headpose_tests::{fails, ok, shared};
 
+/// Bounds on the built-in network's mean geodesic error (degrees) on the real fixture frames,
+/// read with the paper's protocol (`eval --dataset biwi`, three anchor passes). Measured 4.95 on
+/// M05's three frames (sequence 11) and 1.43 on F01's four (sequence 01); the bounds leave room
+/// for platform rounding, while a wrong angle convention or an unmapped head frame (about 9 and
+/// 2.5 degrees) breaks them.
+const GEODESIC_BOUND_M05: f64 = 6.5;
+const GEODESIC_BOUND_F01: f64 = 2.5;
+
 fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
@@ -62,22 +70,50 @@ fn the_built_in_model_reads_the_real_biwi_fixtures() {
         eprintln!("skipping: ../shared (the real Biwi fixture frames) is absent");
         return;
     };
-    // Geodesic errors measured 2.8, 5.6 and 5.7 degrees on the three frames with X6 (one
-    // person, whose head centre Biwi defines differently: docs/experiments.md, "Real Biwi frames").
-    let fx = sh.join("fixtures/biwi/fanelli_demo");
+    // The paper's protocol on the fixtures: crops placed from Biwi's labelled centre alone
+    // (`--anchor-passes`), angles in Biwi's official convention and head frame. Measured with
+    // the built-in network: see docs/experiments.md, "Real Biwi frames".
+    let hpdb = sh.join("fixtures/biwi/hpdb");
     let tmp = tempfile::tempdir().unwrap();
-    for n in ["00100", "00200", "00300"] {
-        let depth = fx.join(format!("frame_{n}_depth.bin"));
-        let overlay = tmp.path().join(format!("{n}.png"));
-        let out = ok(
-            "predict",
-            &["--depth", s(&depth), "--overlay", s(&overlay), "--json"],
-        );
-        let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
-        let err = v["geodesic_error_deg"].as_f64().unwrap();
-        assert!(err < 10.0, "frame {n}: geodesic error {err} degrees: {v}");
-        assert!(overlay.is_file(), "no overlay for frame {n}");
+    let read = |root: &Path, name: &str| -> serde_json::Value {
+        let out = tmp.path().join(name);
+        let args = [
+            "--dataset",
+            "biwi",
+            "--root",
+            s(root),
+            "--out",
+            s(&out),
+            "--quiet",
+        ];
+        let table = ok("eval", &args);
+        assert!(table.contains("Table 1, Biwi"), "{table}");
+        assert!(table.contains("Rz(roll) Ry(yaw) Rx(pitch)"), "{table}");
+        serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap()
+    };
+    for (root, name, frames, bound) in [
+        (hpdb.clone(), "m05", 3, GEODESIC_BOUND_M05),
+        (hpdb.join("01"), "f01", 4, GEODESIC_BOUND_F01),
+    ] {
+        let v = read(&root, name);
+        assert_eq!(v["metrics"]["frames"], frames, "{v}");
+        assert_eq!(v["convention"], "biwi", "{v}");
+        assert_eq!(v["anchor_passes"], 3, "{v}");
+        let g = v["metrics"]["geodesic"]["mean"].as_f64().unwrap();
+        assert!(g < bound, "{name}: mean geodesic error {g} degrees: {v}");
     }
+    // predict on a raw Biwi frame reads it the same way and names the convention.
+    let depth = hpdb.join("11/frame_00100_depth.bin");
+    let overlay = tmp.path().join("00100.png");
+    let out = ok(
+        "predict",
+        &["--depth", s(&depth), "--overlay", s(&overlay), "--json"],
+    );
+    let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    let err = v["geodesic_error_deg"].as_f64().unwrap();
+    assert!(err < 10.0, "frame 00100: geodesic error {err} degrees: {v}");
+    assert_eq!(v["head_frame"], "biwi", "{v}");
+    assert!(overlay.is_file(), "no overlay");
 }
 
 #[test]

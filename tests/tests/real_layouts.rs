@@ -56,10 +56,11 @@ fn biwi_layout_round_trips_through_the_loader() {
             l.id
         );
         assert_eq!(f.intrinsics, l.intrinsics);
-        let err = geodesic_deg(&f.pose.rotation, &l.pose().rotation);
+        // The files hold Biwi's head frame; mapped to ours it is the label's pose.
+        let ours = f.pose.from_biwi_frame();
+        let err = geodesic_deg(&ours.rotation, &l.pose().rotation);
         assert!(err < 1e-3, "frame {}: rotation off by {err} degrees", l.id);
-        // The files hold Biwi's head centre; moved to our origin it is the label's.
-        let dc = (f.pose.from_biwi_centre().center - l.pose().center).length();
+        let dc = (ours.center - l.pose().center).length();
         assert!(dc < 1e-3, "frame {}: centre off by {dc} mm", l.id);
     }
     // A layout export is written whole: an existing folder is refused, not mixed into.
@@ -263,7 +264,7 @@ fn pretrain_finetune_eval_on_generated_real_layouts() {
         "this model",
         "[11, 12]",
         "geodesic",
-        "Rx(pitch)",
+        "Rz(roll) Ry(yaw) Rx(pitch)",
     ] {
         assert!(table.contains(w), "eval table lacks `{w}`:\n{table}");
     }
@@ -300,7 +301,7 @@ fn pretrain_finetune_eval_on_generated_real_layouts() {
     match shared() {
         None => eprintln!("skipping the fixture part: ../shared is absent"),
         Some(sh) => {
-            let fx = sh.join("fixtures/biwi/fanelli_demo");
+            let fx = sh.join("fixtures/biwi/hpdb/11");
             let table = ok(
                 "eval",
                 &[

@@ -32,7 +32,8 @@ pub struct FrameMeta {
     pub dataset: u16,
     pub id: u64,
     pub identity: u32,
-    /// Pitch, yaw, roll in degrees, project convention.
+    /// Pitch, yaw, roll in degrees, the project's internal convention (the networks' target,
+    /// [`headpose_core::Convention::PROJECT`]).
     pub angles: [f32; 3],
     /// Head centre depth minus the median measured depth around its pixel (mm; NaN if none):
     /// what `predict --center-px` adds to the depth it reads.
@@ -56,6 +57,46 @@ pub struct CropStore {
     /// How far every crop's camera was turned about the head centre's ray (degrees;
     /// [`CropGeometry::rolled_view`]).
     pub roll_deg: f64,
+    /// How many frames were placed from a dataset's own head position ([`placed_label`]).
+    pub anchored: usize,
+    /// Per dataset (index [`FrameMeta::dataset`]), the rotation from the dataset's own head
+    /// frame into ours ([`headpose_core::FrameMap::rotation`]; identity for generated data):
+    /// angles are reported for the dataset's frame, so that Biwi's read as its labels do.
+    pub report_frames: Vec<glam::DMat3>,
+}
+
+impl CropStore {
+    /// Internal angles (camera axes, [`headpose_core::Convention::PROJECT`]) of every frame, as
+    /// reported: for the head frame of the frame's dataset, in
+    /// [`headpose_core::Convention::REPORTED`].
+    pub fn reported(&self, angles: &[[f64; 3]]) -> Vec<[f64; 3]> {
+        use headpose_core::{Convention, EulerDeg};
+        self.meta
+            .iter()
+            .zip(angles)
+            .map(|(m, a)| {
+                let r = Convention::PROJECT.to_matrix(EulerDeg::new(a[0], a[1], a[2]));
+                let q = self
+                    .report_frames
+                    .get(m.dataset as usize)
+                    .copied()
+                    .unwrap_or(glam::DMat3::IDENTITY);
+                Convention::REPORTED.from_matrix(&(r * q)).as_array()
+            })
+            .collect()
+    }
+
+    /// [`CropStore::reported`] angles as a rotation of our head frame (the inverse).
+    pub fn our_rotation(&self, i: usize, reported: [f64; 3]) -> glam::DMat3 {
+        use headpose_core::{Convention, EulerDeg};
+        let q = self
+            .report_frames
+            .get(self.meta[i].dataset as usize)
+            .copied()
+            .unwrap_or(glam::DMat3::IDENTITY);
+        let e = EulerDeg::new(reported[0], reported[1], reported[2]);
+        Convention::REPORTED.to_matrix(e) * q.transpose()
+    }
 }
 
 impl CropStore {
@@ -239,6 +280,7 @@ impl Source {
                     labels: ds.labels.clone(),
                     skipped: Vec::new(),
                     notes: head_frame_note(&ds).into_iter().collect(),
+                    report_frame: glam::DMat3::IDENTITY,
                     reader: Reader::Generated(ds),
                 }
             }
@@ -253,7 +295,8 @@ impl Source {
                 Opened {
                     labels: ds.labels(),
                     skipped: ds.skipped.clone(),
-                    notes: Vec::new(),
+                    notes: vec![ds.ground_truth_note()],
+                    report_frame: headpose_core::biwi_head_frame().rotation,
                     reader: Reader::Biwi(ds),
                 }
             }
@@ -270,6 +313,7 @@ impl Source {
                     labels: ds.labels(),
                     skipped: ds.skipped.clone(),
                     notes: ds.notes.clone(),
+                    report_frame: glam::DMat3::IDENTITY,
                     reader: Reader::Ict3dhp(ds),
                 }
             }
@@ -324,6 +368,8 @@ pub struct Opened {
     pub skipped: Vec<Skipped>,
     /// What the loader wants the user to know (missing sequences, naming found).
     pub notes: Vec<String>,
+    /// The rotation from the dataset's head frame into ours (identity: the same frame).
+    pub report_frame: glam::DMat3,
     pub reader: Reader,
 }
 
@@ -383,6 +429,7 @@ pub fn load(
         geometry,
         [0.0; 3],
         0.0,
+        None,
     )?
     .0)
 }
@@ -399,11 +446,38 @@ pub fn moved_label(label: &FrameLabel, offset_mm: [f64; 3]) -> Option<FrameLabel
     Some(l)
 }
 
+/// Rotation estimates (ours, head to camera) by (index of the source, frame id): where the
+/// crops of anchored frames go ([`placed_label`]).
+pub type RotationEstimates = std::collections::HashMap<(usize, u64), glam::DMat3>;
+
+/// The label with its centre where an evaluation may crop it: unchanged without an
+/// [`headpose_core::Anchor`]; with one (Biwi), our head-frame origin as the dataset's own head
+/// position and the rotation `estimate` (a network's answer; frontal without one) put it. The
+/// true rotation stays in the label as the truth to score against, but never moves the crop.
+pub fn placed_label(label: &FrameLabel, estimate: Option<&glam::DMat3>) -> Result<FrameLabel> {
+    let Some(anchor) = label.anchor else {
+        return Ok(label.clone());
+    };
+    let centre = anchor.our_centre(estimate.unwrap_or(&glam::DMat3::IDENTITY));
+    let px = label.intrinsics.project(centre).with_context(|| {
+        format!(
+            "frame {}: the head centre placed from the dataset's position is behind the camera",
+            label.id
+        )
+    })?;
+    let mut l = label.clone();
+    l.center_mm = centre.to_array();
+    l.center_px = px.to_array();
+    Ok(l)
+}
+
 /// Load sources (generated folders or real datasets) as [`load`] does. With `skip_corrupt`,
 /// frames whose files are missing or corrupt are left out and returned with the reason;
 /// otherwise the first one is the error. Every crop is centred `center_offset_mm` (camera
 /// axes) away from the labelled head centre ([`moved_label`]; zero: at it), in the view turned
 /// `roll_deg` about the centre's ray ([`CropGeometry::rolled_view`]; zero: the geometry's own).
+/// With `estimates` (evaluation), frames whose label carries an [`headpose_core::Anchor`] are
+/// first placed from it ([`placed_label`]); without (training), at their labelled centre.
 #[allow(clippy::too_many_arguments)]
 pub fn load_sources(
     sources: &[Source],
@@ -414,6 +488,7 @@ pub fn load_sources(
     geometry: CropGeometry,
     center_offset_mm: [f64; 3],
     roll_deg: f64,
+    estimates: Option<&RotationEstimates>,
 ) -> Result<(CropStore, Vec<Skipped>)> {
     if sources.is_empty() {
         bail!("no dataset given");
@@ -427,6 +502,7 @@ pub fn load_sources(
     let mut skipped = Vec::new();
     for (di, src) in sources.iter().enumerate() {
         let opened = src.open(skip_corrupt)?;
+        store.report_frames.push(opened.report_frame);
         skipped.extend(opened.skipped.iter().cloned());
         if show_progress {
             for n in &opened.notes {
@@ -437,6 +513,13 @@ pub fn load_sources(
             bail!("dataset {} has no labelled frames", src.root().display());
         }
         let mut labels = subsample(&opened.labels, max_frames);
+        if let Some(est) = estimates {
+            store.anchored += labels.iter().filter(|l| l.anchor.is_some()).count();
+            labels = labels
+                .iter()
+                .map(|l| placed_label(l, est.get(&(di, l.id))))
+                .collect::<Result<_>>()?;
+        }
         if center_offset_mm != [0.0; 3] {
             labels = labels
                 .iter()
@@ -501,7 +584,7 @@ pub fn load_sources(
                         dataset: di as u16,
                         id: l.id,
                         identity: l.identity,
-                        angles: [l.pitch as f32, l.yaw as f32, l.roll as f32],
+                        angles: l.euler_project().as_array().map(|v| v as f32),
                         center_offset_mm: offset,
                         ray: label_spec(l).ray(&l.intrinsics).map(|v| v as f32),
                     });

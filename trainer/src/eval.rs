@@ -335,9 +335,24 @@ pub struct Metrics {
     pub share_all_angles_under_15: f64,
 }
 
-/// Per-frame absolute errors (pitch, yaw, roll) and geodesic errors.
+/// Angles (pitch, yaw, roll) of the internal convention, as reported
+/// ([`Convention::REPORTED`]), through the matrix.
+pub fn to_reported(angles: &[[f64; 3]]) -> Vec<[f64; 3]> {
+    angles
+        .iter()
+        .map(|a| {
+            let e = EulerDeg::new(a[0], a[1], a[2]);
+            Convention::PROJECT
+                .convert(e, Convention::REPORTED)
+                .as_array()
+        })
+        .collect()
+}
+
+/// Per-frame absolute errors (pitch, yaw, roll) and geodesic errors; angles as reported
+/// ([`Convention::REPORTED`]).
 pub fn frame_errors(pred: &[[f64; 3]], truth: &[[f64; 3]]) -> (Vec<[f64; 3]>, Vec<f64>) {
-    let c = Convention::PROJECT;
+    let c = Convention::REPORTED;
     pred.iter()
         .zip(truth)
         .map(|(p, t)| {
@@ -358,7 +373,7 @@ pub fn frame_errors(pred: &[[f64; 3]], truth: &[[f64; 3]]) -> (Vec<[f64; 3]>, Ve
 /// Each frame's rotation error about the head's own axes: `R_true^T R_pred` as a rotation
 /// vector in the head frame, absolute, degrees (x nod, y turn, z tilt; [`HeadAxes`]).
 pub fn head_axis_errors(pred: &[[f64; 3]], truth: &[[f64; 3]]) -> Vec<[f64; 3]> {
-    let c = Convention::PROJECT;
+    let c = Convention::REPORTED;
     pred.iter()
         .zip(truth)
         .map(|(p, t)| {
@@ -591,6 +606,18 @@ pub struct Report {
     /// How the crops' and networks' answers were combined. Reports written before it: the mean.
     #[serde(default)]
     pub combine: Combine,
+    /// The convention of every angle in the report and its predictions. Reports written
+    /// before it: `fanelli`.
+    #[serde(default = "fanelli")]
+    pub convention: Convention,
+    /// Passes of `eval --anchor-passes` over frames placed from a dataset's own head position
+    /// (0: none were).
+    #[serde(default)]
+    pub anchor_passes: usize,
+}
+
+fn fanelli() -> Convention {
+    Convention::Fanelli
 }
 
 /// Evaluate a trained network on every frame of `stores[0]`. Further stores hold the same
@@ -682,7 +709,7 @@ pub fn evaluate_crops(
             crops.push(CropAnswers {
                 store: si,
                 member: mi,
-                answers: s.to_camera(&idx, view),
+                answers: s.reported(&s.to_camera(&idx, view)),
             });
         }
     }
@@ -697,11 +724,13 @@ pub fn evaluate_crops(
     let pred = combine(t.combine, &terms);
     let fps = idx.len() as f64 / t0.elapsed().as_secs_f64();
     pb.finish_and_clear();
-    let truth: Vec<[f64; 3]> = store
-        .meta
-        .iter()
-        .map(|m| m.angles.map(|a| a as f64))
-        .collect();
+    let truth = store.reported(
+        &store
+            .meta
+            .iter()
+            .map(|m| m.angles.map(|a| a as f64))
+            .collect::<Vec<_>>(),
+    );
     let n = truth.len().max(1) as f64;
     let mut mean = [0.0; 3];
     for t in &truth {
@@ -725,6 +754,8 @@ pub fn evaluate_crops(
             crop_rolls_deg: stores.iter().map(|s| s.roll_deg).collect(),
             ensemble: Vec::new(),
             combine: t.combine,
+            convention: Convention::REPORTED,
+            anchor_passes: 0,
         },
         pred,
         crops,

@@ -96,16 +96,18 @@ pub fn open(dataset: EvalDataset, root: &Path) -> Result<Protocol> {
 
 /// The ICT-3DHP authors' metric: per sequence (frames of one identity, in id order), ground
 /// truth and prediction re-expressed relative to their first frame (`R0^T Rt`), then the
-/// per-angle errors over all frames of all sequences.
+/// per-angle errors over all frames of all sequences. `pred` as reported
+/// ([`Convention::REPORTED`]), the truth from `meta` (internal angles).
 pub fn first_frame_relative(meta: &[FrameMeta], pred: &[[f64; 3]]) -> Metrics {
     let mut order: Vec<usize> = (0..meta.len()).collect();
     order.sort_by_key(|&i| (meta[i].dataset, meta[i].identity, meta[i].id));
+    let reported = |a: [f64; 3]| Convention::REPORTED.to_matrix(EulerDeg::new(a[0], a[1], a[2]));
     let rot = |a: [f64; 3]| Convention::PROJECT.to_matrix(EulerDeg::new(a[0], a[1], a[2]));
     let (mut rel_pred, mut rel_true) = (Vec::new(), Vec::new());
     for seq in order.chunk_by(|&a, &b| {
         (meta[a].dataset, meta[a].identity) == (meta[b].dataset, meta[b].identity)
     }) {
-        let p: Vec<_> = seq.iter().map(|&i| rot(pred[i])).collect();
+        let p: Vec<_> = seq.iter().map(|&i| reported(pred[i])).collect();
         let t: Vec<_> = seq
             .iter()
             .map(|&i| rot(meta[i].angles.map(f64::from)))
@@ -235,7 +237,7 @@ pub fn paper_table(published: &[Row], ours: &[(String, &Metrics)], caption: &str
     s.push_str(caption);
     s.push_str(&format!(
         "\nangles: {}; MAE ± std in degrees; geodesic = angle of R_pred^T R_true\n",
-        Convention::PROJECT.describe()
+        Convention::REPORTED.describe()
     ));
     s
 }
@@ -297,6 +299,9 @@ mod tests {
         let t = paper_table(TABLE2, &[("ours".into(), &m)], "caption line");
         assert!(t.contains("9.8 ± 10.1"), "{t}");
         assert!(t.contains("ours") && t.contains("0.00 ± 0.00"), "{t}");
-        assert!(t.contains("caption line") && t.contains("Rx(pitch)"), "{t}");
+        assert!(
+            t.contains("caption line") && t.contains("Rz(roll) Ry(yaw) Rx(pitch)"),
+            "{t}"
+        );
     }
 }

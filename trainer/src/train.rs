@@ -925,6 +925,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
         cfg.model.crop_geometry(),
         [0.0; 3],
         0.0,
+        None,
     )?;
     if opts.progress && !skipped.is_empty() {
         eprintln!("left out {} corrupt or missing frames:", skipped.len());

@@ -51,7 +51,7 @@ pub fn sequence_of(label: &FrameLabel) -> Option<u32> {
 pub enum PoseSource {
     /// `frame_XXXXX_pose.txt`: rotation matrix and centre.
     Txt,
-    /// `frame_XXXXX_pose.bin`: centre and Fanelli angles (converted to the matrix).
+    /// `frame_XXXXX_pose.bin`: centre and Biwi's official angles (converted to the matrix).
     Bin,
 }
 
@@ -88,16 +88,26 @@ impl BiwiFrame {
         self.sequence.unwrap_or(0) as u64 * 100_000 + self.frame as u64
     }
 
-    /// Angles in the project convention, from the matrix.
+    /// Biwi's official angles of the frame ([`headpose_core::Convention::Biwi`], the ones
+    /// published tables use), from the matrix.
     pub fn euler(&self) -> EulerDeg {
-        self.pose.euler()
+        headpose_core::Convention::Biwi.from_matrix(&self.pose.rotation)
     }
 
-    /// The ground-truth pose with its centre moved from Biwi's head centre to the project's
-    /// head-frame origin ([`headpose_core::BIWI_CENTRE_IN_HEAD_FRAME`]): what every consumer of
-    /// a Biwi frame (labels, `predict`) crops at. `pose` keeps Biwi's own.
+    /// The ground truth as the pose of our head frame ([`headpose_core::biwi_head_frame`]):
+    /// what training on Biwi frames crops at. `pose` keeps Biwi's own. Its centre depends on
+    /// the true rotation, so an evaluation places crops from [`BiwiFrame::anchor`] instead.
     pub fn project_pose(&self) -> HeadPose {
-        self.pose.from_biwi_centre()
+        self.pose.from_biwi_frame()
+    }
+
+    /// Biwi's labelled centre and where it lies in our head frame: all the protocol gives
+    /// an evaluation about where the head is.
+    pub fn anchor(&self) -> headpose_core::Anchor {
+        headpose_core::Anchor {
+            point_mm: self.pose.center.to_array(),
+            in_head_mm: headpose_core::biwi_head_frame().offset.to_array(),
+        }
     }
 
     /// The head mask (`true` on the head), if the frame has one; its size is checked.
@@ -137,9 +147,9 @@ impl BiwiFrame {
     }
 
     /// The frame as a project label (`file` relative to `root` where possible), at
-    /// [`BiwiFrame::project_pose`].
+    /// [`BiwiFrame::project_pose`], with [`BiwiFrame::anchor`].
     pub fn label(&self, root: &Path) -> FrameLabel {
-        headpose_core::FrameLabel::new(
+        let mut label = headpose_core::FrameLabel::new(
             self.id(),
             crate::relative_file(&self.depth_path, root),
             &self.project_pose(),
@@ -149,7 +159,9 @@ impl BiwiFrame {
                 None => "biwi".to_string(),
             },
             identity(self.sequence),
-        )
+        );
+        label.anchor = Some(self.anchor());
+        label
     }
 }
 
@@ -319,6 +331,24 @@ impl BiwiDataset {
 
     pub fn is_empty(&self) -> bool {
         self.len() == 0
+    }
+
+    /// Which ground truth was read: how many frames took theirs from `pose.txt` (the matrix)
+    /// and how many from an official `pose.bin` (angles decoded as Biwi's convention).
+    pub fn ground_truth_note(&self) -> String {
+        let bin = self
+            .frames()
+            .filter(|f| f.pose_source == PoseSource::Bin)
+            .count();
+        let txt = self.len() - bin;
+        let mut s = format!("ground truth: {txt} frames from pose.txt (the rotation matrix)");
+        if bin > 0 {
+            s.push_str(&format!(
+                ", {bin} from pose.bin (no pose.txt beside them; angles read in Biwi's official \
+                 convention R = Rz(roll) Ry(yaw) Rx(pitch))"
+            ));
+        }
+        s
     }
 
     /// Sequence numbers present (sequences without a number are left out).

@@ -2,11 +2,10 @@
 
 use std::path::PathBuf;
 
-/// `../shared/fixtures/biwi/fanelli_demo`, or `None` (with a message) where it is absent.
-pub fn fixture_dir() -> Option<PathBuf> {
-    let dir =
-        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/fixtures/biwi/fanelli_demo");
-    if dir.join("depth.cal").is_file() {
+/// `../shared/fixtures/biwi/hpdb`, or `None` (with a message) where it is absent.
+pub fn hpdb_dir() -> Option<PathBuf> {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/fixtures/biwi/hpdb");
+    if dir.join("11/depth.cal").is_file() && dir.join("01/depth.cal").is_file() {
         Some(dir)
     } else {
         eprintln!(
@@ -15,4 +14,10 @@ pub fn fixture_dir() -> Option<PathBuf> {
         );
         None
     }
+}
+
+/// `../shared/fixtures/biwi/hpdb/11` (person M05, three frames with official pose.bin and
+/// pose.txt), or `None` (with a message) where it is absent.
+pub fn fixture_dir() -> Option<PathBuf> {
+    hpdb_dir().map(|d| d.join("11"))
 }

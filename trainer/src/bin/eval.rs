@@ -5,9 +5,11 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result};
 use clap::Parser;
+use glam::DMat3;
+use headpose_core::pose::geodesic_deg;
 use headpose_train::BackendKind;
 use headpose_train::combine::Combine;
-use headpose_train::data::Source;
+use headpose_train::data::{CropStore, RotationEstimates, Source};
 use headpose_train::eval::{
     default_engine, evaluate_crops, load_model, plot_errors, pretrained, table,
 };
@@ -30,13 +32,20 @@ struct Args {
     data: Vec<PathBuf>,
     /// A real dataset, with the paper's protocol: `biwi` (test sequences 11 and 12, Table 1) or
     /// `ict3dhp` (all ten sequences, absolute and first-frame-relative metrics, Table 2). The
-    /// crop is centred at the ground-truth head centre, as in the paper.
+    /// crop is placed from the ground-truth head centre alone, as in the paper (see
+    /// --anchor-passes); angles are Biwi's official ones, R = Rz(roll) Ry(yaw) Rx(pitch).
     #[arg(long, value_enum, requires = "root", conflicts_with = "data")]
     dataset: Option<EvalDataset>,
     /// Root of the --dataset (Biwi: hpdb/ or NN/ sequences or one folder of frames such as the
     /// fixtures; ICT-3DHP: the folder of 02, 04, ..., 20). `gen --layout` folders work too.
     #[arg(long, value_name = "DIR")]
     root: Option<PathBuf>,
+    /// Passes over frames whose dataset gives only its own head position (Biwi's labelled
+    /// centre, which is not our head-frame origin): the first crops them as if frontal, each
+    /// further one where the previous answer puts the origin. No label rotation reaches the
+    /// input; 1 keeps the frontal guess.
+    #[arg(long, value_name = "N", default_value_t = 3)]
+    anchor_passes: usize,
     /// Leave out real frames whose files are missing or corrupt (counted) instead of failing.
     #[arg(long)]
     skip_corrupt: bool,
@@ -144,51 +153,100 @@ fn run(a: Args) -> Result<()> {
         .iter()
         .flat_map(|&r| offsets.iter().map(move |&o| (o, r)))
         .collect();
-    let mut stores = Vec::with_capacity(placements.len());
-    for (i, &(offset, roll)) in placements.iter().enumerate() {
-        let (store, skipped) = headpose_train::data::load_sources(
-            &sources,
-            run_dir.as_ref().map(|d| d.join("data")).as_deref(),
-            a.max_frames,
-            !a.quiet,
-            a.skip_corrupt,
-            trained.config.crop_geometry(),
-            offset,
-            roll,
-        )?;
-        if i == 0 && !skipped.is_empty() {
-            eprintln!("left out {} corrupt or missing frames:", skipped.len());
-            for s in skipped.iter().take(10) {
-                eprintln!("  {}: {}", s.path.display(), s.reason);
+    let cache = run_dir.as_ref().map(|d| d.join("data"));
+    let load = |estimates: &RotationEstimates| -> Result<Vec<CropStore>> {
+        let mut stores = Vec::with_capacity(placements.len());
+        for (i, &(offset, roll)) in placements.iter().enumerate() {
+            // Crops placed from a network's own estimate are of that network alone: not cached.
+            let cache = cache.as_deref().filter(|_| estimates.is_empty());
+            let (store, skipped) = headpose_train::data::load_sources(
+                &sources,
+                cache,
+                a.max_frames,
+                !a.quiet && estimates.is_empty(),
+                a.skip_corrupt,
+                trained.config.crop_geometry(),
+                offset,
+                roll,
+                Some(estimates),
+            )?;
+            if i == 0 && !skipped.is_empty() && estimates.is_empty() {
+                eprintln!("left out {} corrupt or missing frames:", skipped.len());
+                for s in skipped.iter().take(10) {
+                    eprintln!("  {}: {}", s.path.display(), s.reason);
+                }
             }
+            stores.push(store);
         }
-        stores.push(store);
+        Ok(stores)
+    };
+    // Frames whose dataset gives only its own head position (Biwi's centre) are first cropped
+    // as if frontal, then again where each pass's answer puts our head-frame origin: the
+    // protocol's centre and the network's own rotation, never the label's.
+    let mut estimates = RotationEstimates::new();
+    let mut stores = load(&estimates)?;
+    let mut evaluation = evaluate_crops(&trained, &stores, !a.quiet)?;
+    let anchored = stores[0].anchored;
+    for pass in 1..a.anchor_passes.max(1) {
+        if anchored == 0 {
+            break;
+        }
+        let next: RotationEstimates = stores[0]
+            .meta
+            .iter()
+            .zip(&evaluation.pred)
+            .enumerate()
+            .map(|(i, (m, p))| ((m.dataset as usize, m.id), stores[0].our_rotation(i, *p)))
+            .collect();
+        let turned = next
+            .iter()
+            .map(|(k, r)| geodesic_deg(estimates.get(k).unwrap_or(&DMat3::IDENTITY), r))
+            .sum::<f64>()
+            / next.len().max(1) as f64;
+        estimates = next;
+        stores = load(&estimates)?;
+        evaluation = evaluate_crops(&trained, &stores, !a.quiet)?;
+        if !a.quiet {
+            eprintln!(
+                "anchor pass {pass}: {anchored} frames re-cropped where the previous answer puts \
+                 the head-frame origin (estimates turned {turned:.2} degrees on average); \
+                 geodesic error {:.2}",
+                evaluation.report.metrics.geodesic.mean
+            );
+        }
     }
     let headpose_train::eval::Evaluation {
         mut report,
         pred,
         crops,
-    } = evaluate_crops(&trained, &stores, !a.quiet)?;
+    } = evaluation;
+    report.anchor_passes = if anchored > 0 {
+        a.anchor_passes.max(1)
+    } else {
+        0
+    };
     let store = &stores[0];
     report.model = a
         .model
         .clone()
         .unwrap_or_else(|| pretrained::REPORT_ID.into());
     report.ensemble = a.ensemble.clone();
-    let truth: Vec<[f64; 3]> = store
+    // Angles as reported (Biwi's official convention, each dataset's own head frame).
+    let internal: Vec<[f64; 3]> = store
         .meta
         .iter()
         .map(|m| m.angles.map(|v| v as f64))
         .collect();
+    let truth = store.reported(&internal);
     plot_errors(&out, &pred, &truth)?;
     let path = out.join("report.json");
     std::fs::write(&path, serde_json::to_string_pretty(&report)?)
         .with_context(|| format!("writing {}", path.display()))?;
     let mut per_frame = String::from("id,identity,true_pitch,true_yaw,true_roll,pitch,yaw,roll\n");
-    for (m, p) in store.meta.iter().zip(&pred) {
+    for ((m, t), p) in store.meta.iter().zip(&truth).zip(&pred) {
         per_frame.push_str(&format!(
-            "{},{},{},{},{},{:.3},{:.3},{:.3}\n",
-            m.id, m.identity, m.angles[0], m.angles[1], m.angles[2], p[0], p[1], p[2]
+            "{},{},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3}\n",
+            m.id, m.identity, t[0], t[1], t[2], p[0], p[1], p[2]
         ));
     }
     std::fs::write(out.join("predictions.csv"), per_frame)?;

@@ -15,8 +15,9 @@ use headpose_train::preprocess::{self, CropGeometry, CropSpec};
 use headpose_train::{BackendKind, HeadPoseNetConfig};
 use image::{Rgb, RgbImage};
 
-/// Predict pitch, yaw and roll (degrees, project convention: R = Rx(pitch) Ry(yaw) Rz(roll))
-/// of the head in a 16-bit depth PNG (millimetres), given its centre.
+/// Predict pitch, yaw and roll (degrees, Biwi's official convention: R = Rz(roll) Ry(yaw)
+/// Rx(pitch)) of the head in a 16-bit depth PNG (millimetres), given its centre, or in a Biwi
+/// frame (placed from its labelled centre).
 #[derive(Parser, Debug)]
 #[command(version, about, long_about)]
 struct Args {
@@ -87,6 +88,64 @@ struct Args {
     /// `RESULT<TAB>key<TAB>value` lines.
     #[arg(long, value_name = "N")]
     bench: Option<usize>,
+    /// On a Biwi frame without --center: passes that place the crop from the labelled centre,
+    /// the first as if frontal, each further one where the previous answer puts the
+    /// head-frame origin (as `eval --anchor-passes`).
+    #[arg(long, value_name = "N", default_value_t = 3)]
+    anchor_passes: usize,
+}
+
+/// One prediction at head centre `center`: the internal angles (camera axes,
+/// [`Convention::PROJECT`]) combined over the crops and networks, the centre's pixel, the
+/// crop, and the time the networks took (ms).
+fn predict_at(
+    trained: &headpose_train::eval::Trained,
+    depth: &DepthImage,
+    k: &headpose_core::Intrinsics,
+    center: DVec3,
+    offsets: &[[f64; 3]],
+    rolls: &[f64],
+) -> Result<(EulerDeg, glam::DVec2, CropSpec, f64)> {
+    let (uv, spec) = crop_at(k, center)?;
+    let geometry = trained.config.crop_geometry();
+    // The same moved and turned crops as `eval --center-average --roll-average`
+    // (`CropSpec::moved`, `preprocess::crop_rolled`), in the same order.
+    let mut specs = Vec::with_capacity(offsets.len() * rolls.len());
+    let mut input = Vec::new();
+    for &r in rolls {
+        for &o in offsets {
+            let s = spec
+                .moved(k, o)
+                .context("a --center-average crop centre is behind the camera")?;
+            input.extend(preprocess::network_input_rolled(depth, k, &s, geometry, r)?);
+            specs.push((s, r));
+        }
+    }
+    let t0 = std::time::Instant::now();
+    let each = trained.predict_members(input, specs.len())?;
+    let ms = t0.elapsed().as_secs_f64() * 1e3;
+    // Each network's prediction of each crop in the camera's axes, then `--combine`d.
+    let config = &trained.config;
+    let answers: Vec<(usize, f64, [[f64; 3]; 1])> = each
+        .iter()
+        .enumerate()
+        .flat_map(|(m, ys)| {
+            specs.iter().zip(ys).map(move |((s, r), y)| {
+                let c = geometry.to_camera_rolled(s.ray(k), *r, config.decode(*y));
+                (m, *r, [c])
+            })
+        })
+        .collect();
+    let terms: Vec<Term> = answers
+        .iter()
+        .map(|(member, roll_deg, c)| Term {
+            member: *member,
+            roll_deg: *roll_deg,
+            answers: c,
+        })
+        .collect();
+    let [pitch, yaw, roll] = combine(trained.combine, &terms)[0];
+    Ok((EulerDeg::new(pitch, yaw, roll), uv, spec, ms))
 }
 
 fn read_depth(path: &std::path::Path, camera: &CameraPreset) -> Result<DepthImage> {
@@ -258,76 +317,63 @@ fn run(a: Args) -> Result<()> {
         trained.join(other, &what)?;
     }
     // A Biwi frame (frame_XXXXX_depth.bin): camera from the depth.cal beside it, ground truth
-    // from its pose.txt / pose.bin, which also gives the head centre when none is passed (moved
-    // from Biwi's centre to our head-frame origin, as the Biwi loader's labels are).
+    // from its pose.txt / pose.bin, whose centre places the crop when none is passed: first as
+    // if frontal, then where each answer puts our head-frame origin (`eval --anchor-passes`),
+    // never with the label's rotation. Angles are then those of Biwi's head frame.
     let is_bin = depth_path
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("bin"));
-    let (depth, k, truth) = if is_bin {
+    let (depth, k, biwi) = if is_bin {
         let f = headpose_realdata::biwi::open_frame(depth_path, Some(camera.intrinsics()))
             .with_context(|| format!("reading Biwi frame {}", depth_path.display()))?;
-        (f.load_depth()?, f.intrinsics, Some(f.project_pose()))
+        (f.load_depth()?, f.intrinsics, Some(f))
     } else {
         (read_depth(depth_path, &camera)?, camera.intrinsics(), None)
+    };
+    let truth = biwi.as_ref().map(|f| f.pose);
+    // Rotation from the frame's head frame into ours: Biwi's for a Biwi frame.
+    let report_frame = match &biwi {
+        Some(_) => headpose_core::biwi_head_frame().rotation,
+        None => glam::DMat3::IDENTITY,
     };
     let offset = trained
         .info
         .as_ref()
         .map(|i| i.center_offset_mm)
         .unwrap_or(0.0) as f64;
-    let center = match (&truth, &a.center, &a.center_px) {
-        (Some(t), None, None) => t.center,
-        _ => head_center(&a, &depth, &k, offset)?,
+    let anchor = biwi
+        .as_ref()
+        .filter(|_| a.center.is_none() && a.center_px.is_none())
+        .map(|f| f.anchor());
+    let passes = if anchor.is_some() {
+        a.anchor_passes.max(1)
+    } else {
+        1
     };
-    let truth_euler = truth.as_ref().map(|t| t.euler());
-
-    let (uv, spec) = crop_at(&k, center)?;
+    let mut center = match &anchor {
+        Some(an) => an.our_centre(&glam::DMat3::IDENTITY),
+        None => head_center(&a, &depth, &k, offset)?,
+    };
     let geometry = trained.config.crop_geometry();
     let offsets = headpose_train::args::center_offsets(a.center_average, [0.0; 3])?;
     let rolls = headpose_train::args::rolls(a.roll_average, 0.0)?;
-    // The same moved and turned crops as `eval --center-average --roll-average`
-    // (`CropSpec::moved`, `preprocess::crop_rolled`), in the same order.
-    let mut specs = Vec::with_capacity(offsets.len() * rolls.len());
-    let mut input = Vec::new();
-    for &r in &rolls {
-        for &o in &offsets {
-            let s = spec
-                .moved(&k, o)
-                .context("a --center-average crop centre is behind the camera")?;
-            input.extend(preprocess::network_input_rolled(
-                &depth, &k, &s, geometry, r,
-            )?);
-            specs.push((s, r));
+    let mut pass = 0;
+    let (internal, uv, spec, ms) = loop {
+        let got = predict_at(&trained, &depth, &k, center, &offsets, &rolls)?;
+        pass += 1;
+        match &anchor {
+            Some(an) if pass < passes => {
+                center = an.our_centre(&Convention::PROJECT.to_matrix(got.0));
+            }
+            _ => break got,
         }
-    }
-    let t0 = std::time::Instant::now();
-    let each = trained.predict_members(input, specs.len())?;
-    let ms = t0.elapsed().as_secs_f64() * 1e3;
-    // Each network's prediction of each crop in the camera's axes, then `--combine`d.
-    let config = &trained.config;
-    let answers: Vec<(usize, f64, [[f64; 3]; 1])> = each
-        .iter()
-        .enumerate()
-        .flat_map(|(m, ys)| {
-            specs.iter().zip(ys).map(move |((s, r), y)| {
-                let c = geometry.to_camera_rolled(s.ray(&k), *r, config.decode(*y));
-                (m, *r, [c])
-            })
-        })
-        .collect();
-    let terms: Vec<Term> = answers
-        .iter()
-        .map(|(member, roll_deg, c)| Term {
-            member: *member,
-            roll_deg: *roll_deg,
-            answers: c,
-        })
-        .collect();
-    let [pitch, yaw, roll] = combine(trained.combine, &terms)[0];
-    let e = EulerDeg::new(pitch, yaw, roll);
+    };
+    let rotation = Convention::PROJECT.to_matrix(internal);
+    let e = Convention::REPORTED.from_matrix(&(rotation * report_frame));
+    let truth_euler = truth.map(|t| Convention::REPORTED.from_matrix(&t.rotation));
     let geodesic = truth
         .as_ref()
-        .map(|t| headpose_core::pose::geodesic_deg(&t.rotation, &Convention::PROJECT.to_matrix(e)));
+        .map(|t| headpose_core::pose::geodesic_deg(&t.rotation, &(rotation * report_frame)));
 
     let overlay = a.overlay.clone().unwrap_or_else(|| {
         let stem = depth_path
@@ -343,7 +389,7 @@ fn run(a: Args) -> Result<()> {
         &k,
         &spec,
         geometry,
-        &HeadPose::from_euler(e, center),
+        &HeadPose { rotation, center },
         &e,
         &overlay,
     )?;
@@ -352,7 +398,9 @@ fn run(a: Args) -> Result<()> {
             "{}",
             serde_json::json!({
                 "pitch": e.pitch, "yaw": e.yaw, "roll": e.roll,
-                "convention": Convention::PROJECT.describe(),
+                "convention": Convention::REPORTED.describe(),
+                "head_frame": if biwi.is_some() { "biwi" } else { "ours" },
+                "anchor_passes": if anchor.is_some() { passes } else { 0 },
                 "center_mm": center.to_array(), "center_px": [uv.x, uv.y],
                 "overlay": overlay, "inference_ms": ms, "engine": engine.name(),
                 "mirror_average": trained.mirror_average,
@@ -373,7 +421,7 @@ fn run(a: Args) -> Result<()> {
             e.pitch,
             e.yaw,
             e.roll,
-            Convention::PROJECT.describe()
+            Convention::REPORTED.describe()
         );
         println!(
             "head centre ({:.1}, {:.1}, {:.1}) mm at pixel ({:.1}, {:.1}); overlay {}",
