@@ -9,8 +9,8 @@ MAE of a set is computed from the cached predictions, averaged arithmetically pe
 = `--grid 2.5 --rolls 0,-5,5`) gives eval's numbers. Choose settings on a set that is not the
 one you report (docs/experiments.md used `dev-f` for that).
 
-    scripts/tta_explore.py --model R/X7 --data D/dev-f --grid 2.5 --rolls 0,-5,5
-    scripts/tta_explore.py --model R/X7 --model R/W8 --data D/dev-f --grid 3.75 --n 3 --dz 0,-10,10
+    docs/experiments/tta_explore.py --model R/X7 --data D/dev-f --grid 2.5 --rolls 0,-5,5
+    docs/experiments/tta_explore.py --model R/X7 --model R/W8 --data D/dev-f --grid 3.75 --n 3 --dz 0,-10,10
 """
 import argparse
 import csv

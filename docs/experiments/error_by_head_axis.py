@@ -4,13 +4,15 @@
 For each frame of eval's predictions.csv the error rotation R_true^T R_pred is taken as a
 rotation vector in the head frame (x nod, y turn, z tilt, as eval's head_axes). The script then
 removes one component at a time (or each person's mean of it) and decodes the corrected pose to
-Euler angles again, printing pitch / yaw / roll MAE over all frames and at |yaw| >= 60. In the
-project convention (R = Rx(pitch) Ry(yaw) Rz(roll)), at roll 0, a nod error e at yaw y reads as a pitch error
-of e / cos(y) and a roll error of -e tan(y): that is where the uniform-pose miss lives
+Euler angles again, printing pitch / yaw / roll MAE over all frames and at |yaw| >= 60.
+predictions.csv holds Biwi's official angles, R = Rz(roll) Ry(yaw) Rx(pitch) (reports say
+"convention": "biwi"; reports that say "fanelli" hold R = Rx(pitch) Ry(yaw) Rz(roll): pass
+--fanelli). Near roll 0, a nod error e at yaw y reads as a pitch error
+of about e / cos(y) and a roll error of about -e tan(y): that is where the uniform-pose miss lives
 (docs/experiments.md, "The Euler coupling": TZ's pitch MAE 2.11 would be 0.93 without its nod
 error).
 
-usage: error_by_head_axis.py RUN/eval-DIR/predictions.csv
+usage: error_by_head_axis.py [--fanelli] RUN/eval-DIR/predictions.csv
 """
 import csv
 import sys
@@ -33,15 +35,21 @@ def rz(a):
     return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
 
 
+FANELLI = "--fanelli" in sys.argv
+
+
 def rot(pitch, yaw, roll):
     p, y, r = np.radians([pitch, yaw, roll])
-    return rx(p) @ ry(y) @ rz(r)
+    return rx(p) @ ry(y) @ rz(r) if FANELLI else rz(r) @ ry(y) @ rx(p)
 
 
 def euler(m):
     """Inverse of rot: (pitch, yaw, roll) degrees, |yaw| <= 90."""
-    y = np.arcsin(np.clip(m[0, 2], -1, 1))
-    return np.degrees([np.arctan2(-m[1, 2], m[2, 2]), y, np.arctan2(-m[0, 1], m[0, 0])])
+    if FANELLI:
+        y = np.arcsin(np.clip(m[0, 2], -1, 1))
+        return np.degrees([np.arctan2(-m[1, 2], m[2, 2]), y, np.arctan2(-m[0, 1], m[0, 0])])
+    y = np.arcsin(np.clip(-m[2, 0], -1, 1))
+    return np.degrees([np.arctan2(m[2, 1], m[2, 2]), y, np.arctan2(m[1, 0], m[0, 0])])
 
 
 def log(m):
@@ -93,6 +101,7 @@ def main(path):
 
 
 if __name__ == "__main__":
-    if len(sys.argv) != 2:
+    args = [a for a in sys.argv[1:] if a != "--fanelli"]
+    if len(args) != 1:
         sys.exit(__doc__)
-    main(sys.argv[1])
+    main(args[0])
