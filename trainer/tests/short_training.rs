@@ -100,6 +100,7 @@ fn short_training_learns_and_resumes() {
         geometry: store.geometry,
         center_offset_mm: store.center_offset_mm,
         roll_deg: store.roll_deg,
+        ..Default::default()
     };
     let (report, _) = evaluate(&trained, std::slice::from_ref(&sub), false).unwrap();
     let ours = report.metrics.pitch.mean + report.metrics.yaw.mean + report.metrics.roll.mean;

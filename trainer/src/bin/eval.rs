@@ -82,7 +82,7 @@ struct Args {
     #[arg(long, value_name = "MM", allow_hyphen_values = true)]
     center_average: Option<f64>,
     /// Centre every crop X,Y,Z mm (camera axes) away from the labelled head centre: how much the
-    /// error grows when the centre is known only that well (scripts/center_sensitivity.py).
+    /// error grows when the centre is known only that well (docs/experiments/center_sensitivity.py).
     #[arg(long, value_name = "X,Y,Z", allow_hyphen_values = true)]
     center_offset: Option<String>,
     /// Also average over three crops whose cameras are turned 0, -DEG and +DEG about the head
