@@ -38,7 +38,7 @@
 //! let (train, skipped) = ds.load_all(ds.frames_of(&val.train), true).unwrap();
 //! assert!(skipped.is_empty());
 //! let label = &train[0].label; // a headpose_core::FrameLabel, angles from the matrix
-//! assert!((label.yaw - 20.0).abs() < 1e-6);
+//! assert!((label.euler_project().yaw - 20.0).abs() < 1e-6);
 //! assert_eq!(train[0].depth, depth);
 //! ```
 //!

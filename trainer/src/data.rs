@@ -872,6 +872,81 @@ impl PairSampler {
 mod tests {
     use super::*;
 
+    /// A Biwi-like label: true pose (ours) `rotation` at `centre`, the dataset's own position
+    /// `b` (our head frame) away from it.
+    fn anchored(rotation: glam::DMat3, centre: glam::DVec3, b: glam::DVec3) -> FrameLabel {
+        let pose = headpose_core::HeadPose {
+            rotation,
+            center: centre,
+        };
+        let k = headpose_core::Intrinsics::KINECT_V1;
+        let mut l = FrameLabel::new(7, "f.png".into(), &pose, k, "biwi:11".into(), 11);
+        l.anchor = Some(headpose_core::Anchor {
+            point_mm: pose.head_to_camera(b).to_array(),
+            in_head_mm: b.to_array(),
+        });
+        l
+    }
+
+    #[test]
+    fn anchored_frames_are_placed_from_the_dataset_position_and_the_estimate_only() {
+        use glam::{DMat3, DVec3};
+        let r = DMat3::from_rotation_y(0.5) * DMat3::from_rotation_x(-0.3);
+        let (c, b) = (DVec3::new(20.0, -30.0, 900.0), DVec3::new(0.2, 37.2, 13.8));
+        let l = anchored(r, c, b);
+        // With the true rotation as the estimate, the crop goes to the true origin ...
+        let exact = placed_label(&l, Some(&r)).unwrap();
+        assert!((DVec3::from_array(exact.center_mm) - c).length() < 1e-9);
+        // ... without one, as if frontal: the label's rotation does not move it.
+        let frontal = placed_label(&l, None).unwrap();
+        let want = DVec3::from_array(l.anchor.unwrap().point_mm) - b;
+        assert!((DVec3::from_array(frontal.center_mm) - want).length() < 1e-9);
+        let mut other = l.clone();
+        other.rotation = headpose_core::pose::rows(&DMat3::IDENTITY);
+        assert_eq!(placed_label(&other, None).unwrap().center_mm, frontal.center_mm);
+        // The truth stays the label's, and its pixel follows the centre.
+        assert_eq!(frontal.rotation, l.rotation);
+        let px = l.intrinsics.project(want).unwrap();
+        assert!((frontal.center_px[0] - px.x).abs() < 1e-9);
+        // Labels without an anchor keep their centre.
+        let mut plain = l.clone();
+        plain.anchor = None;
+        assert_eq!(placed_label(&plain, None).unwrap(), plain);
+    }
+
+    #[test]
+    fn reported_angles_are_the_dataset_frames_official_ones() {
+        use headpose_core::{Convention, EulerDeg};
+        let q = headpose_core::biwi_head_frame().rotation;
+        let official = EulerDeg::new(-19.847, 33.283, -3.160);
+        // A Biwi label's matrix M, and our frame's rotation R = M Q^T as the loader makes it.
+        let m = Convention::Biwi.to_matrix(official);
+        let ours = Convention::PROJECT.from_matrix(&(m * q.transpose()));
+        let meta = |dataset| FrameMeta {
+            dataset,
+            id: 0,
+            identity: 0,
+            angles: [0.0; 3],
+            center_offset_mm: 0.0,
+            ray: [0.0, 0.0],
+        };
+        let store = CropStore {
+            meta: vec![meta(0), meta(1)],
+            report_frames: vec![glam::DMat3::IDENTITY, q],
+            ..CropStore::default()
+        };
+        let got = store.reported(&[ours.as_array(), ours.as_array()]);
+        for (g, w) in got[1].iter().zip(official.as_array()) {
+            assert!((g - w).abs() < 1e-6, "{got:?}");
+        }
+        // Generated data (identity frame): our rotation's own official angles.
+        let plain = Convention::REPORTED.from_matrix(&(m * q.transpose()));
+        assert!((got[0][0] - plain.pitch).abs() < 1e-9);
+        // And back: our rotation from the reported angles.
+        let back = store.our_rotation(1, got[1]);
+        assert!(headpose_core::pose::geodesic_deg(&back, &(m * q.transpose())) < 1e-6);
+    }
+
     #[test]
     fn ict_folders_from_before_the_head_frame_was_recorded_get_a_note() {
         let dir = tempfile::tempdir().unwrap();
