@@ -107,12 +107,13 @@ fn fixture_folder_opens_as_a_single_sequence() {
         );
         assert_eq!(l.intrinsics, Intrinsics::KINECT_V1);
         assert!(l.file.ends_with("_depth.bin"));
-        // The label's matrix is the authoritative field and agrees with the angles.
+        // The label's matrix is the authoritative field and agrees with the angles (to the
+        // six significant digits of pose.txt, whose rows are orthonormal to about 1e-6).
         assert!(
             geodesic_deg(
                 &l.pose().rotation,
                 &Convention::REPORTED.to_matrix(l.euler())
-            ) < 1e-9
+            ) < 1e-3
         );
         let s = ds.load(f).unwrap();
         assert_eq!(s.depth.width, 640);
@@ -168,7 +169,8 @@ fn biwi_export_load_round_trip_in_every_accepted_layout() {
                     format!("{:02}/frame_{:05}_depth.bin", s.id.unwrap(), f.frame)
                 );
                 let e = p.euler();
-                assert!((l.pitch - e.pitch).abs() < 1e-3 && (l.yaw - e.yaw).abs() < 1e-3);
+                let got = l.euler_project();
+                assert!((got.pitch - e.pitch).abs() < 1e-3 && (got.yaw - e.yaw).abs() < 1e-3);
             }
         }
         // Labels alone are enough to split and load.
@@ -516,7 +518,7 @@ fn single_frames_open_from_their_depth_file() {
         let f = biwi::open_frame(dir.join("frame_00200_depth.bin"), None).unwrap();
         assert_eq!(
             (f.sequence, f.frame, f.pose_source),
-            (None, 200, PoseSource::Bin)
+            (Some(11), 200, PoseSource::Txt)
         );
         assert_eq!(f.intrinsics, Intrinsics::KINECT_V1);
         assert!((f.pose.center - DVec3::new(88.895, -76.886, 909.293)).length() < 1e-3);

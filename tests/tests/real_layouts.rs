@@ -350,7 +350,7 @@ fn pretrain_finetune_eval_on_generated_real_layouts() {
                 .lines()
                 .skip(1)
                 .map(|l| l.split(',').collect::<Vec<_>>())
-                .find(|c| c[0].parse::<u64>().unwrap() == frame)
+                .find(|c| c[0].parse::<u64>().unwrap() % 100_000 == frame)
                 .unwrap()[5..8]
                 .iter()
                 .map(|x| x.parse().unwrap())

@@ -123,7 +123,11 @@ fn short_training_learns_and_resumes() {
     let (mirrored, pred) = evaluate(&trained, std::slice::from_ref(&sub), false).unwrap();
     assert!(mirrored.mirror_average);
     let y = trained.predict(x, 1).unwrap()[0];
-    let want = trained.config.decode(y);
+    // eval reports Biwi's official angles; the network answers in the internal convention.
+    let d = trained.config.decode(y);
+    let want = headpose_core::Convention::PROJECT
+        .convert(headpose_core::EulerDeg::new(d[0], d[1], d[2]), headpose_core::Convention::REPORTED)
+        .as_array();
     for k in 0..3 {
         let want = want[k];
         assert!((pred[0][k] - want).abs() < 1e-3, "{:?} vs {y:?}", pred[0]);
