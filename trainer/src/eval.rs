@@ -955,8 +955,8 @@ mod tests {
             "{h:?}"
         );
         // At 80 degrees of yaw a 1 degree nod of the head reads as large, opposite pitch and
-        // roll errors; about the head's axes it is still 1 degree of nod.
-        let c = Convention::PROJECT;
+        // roll errors; about the head's axes it is still 1 degree of nod (angles as reported).
+        let c = Convention::REPORTED;
         let truth = EulerDeg::new(10.0, 80.0, 5.0);
         let nodded = c.to_matrix(truth) * glam::DMat3::from_rotation_x(1f64.to_radians());
         let p = c.from_matrix(&nodded);

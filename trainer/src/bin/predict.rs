@@ -95,8 +95,9 @@ struct Args {
     anchor_passes: usize,
 }
 
-/// One prediction at head centre `center`: the internal angles (camera axes,
-/// [`Convention::PROJECT`]) combined over the crops and networks, the centre's pixel, the
+/// One prediction at head centre `center`: the angles as reported ([`Convention::REPORTED`]
+/// for the head frame whose rotation into ours is `report_frame`), combined over the crops and
+/// networks as `eval` combines them (each answer converted first), the centre's pixel, the
 /// crop, and the time the networks took (ms).
 fn predict_at(
     trained: &headpose_train::eval::Trained,
@@ -105,6 +106,7 @@ fn predict_at(
     center: DVec3,
     offsets: &[[f64; 3]],
     rolls: &[f64],
+    report_frame: glam::DMat3,
 ) -> Result<(EulerDeg, glam::DVec2, CropSpec, f64)> {
     let (uv, spec) = crop_at(k, center)?;
     let geometry = trained.config.crop_geometry();
@@ -132,7 +134,9 @@ fn predict_at(
         .flat_map(|(m, ys)| {
             specs.iter().zip(ys).map(move |((s, r), y)| {
                 let c = geometry.to_camera_rolled(s.ray(k), *r, config.decode(*y));
-                (m, *r, [c])
+                let r_ours = Convention::PROJECT.to_matrix(EulerDeg::new(c[0], c[1], c[2]));
+                let shown = Convention::REPORTED.from_matrix(&(r_ours * report_frame));
+                (m, *r, [shown.as_array()])
             })
         })
         .collect();
@@ -358,18 +362,20 @@ fn run(a: Args) -> Result<()> {
     let offsets = headpose_train::args::center_offsets(a.center_average, [0.0; 3])?;
     let rolls = headpose_train::args::rolls(a.roll_average, 0.0)?;
     let mut pass = 0;
-    let (internal, uv, spec, ms) = loop {
-        let got = predict_at(&trained, &depth, &k, center, &offsets, &rolls)?;
+    let (shown, uv, spec, ms) = loop {
+        let got = predict_at(&trained, &depth, &k, center, &offsets, &rolls, report_frame)?;
         pass += 1;
         match &anchor {
             Some(an) if pass < passes => {
-                center = an.our_centre(&Convention::PROJECT.to_matrix(got.0));
+                let ours = Convention::REPORTED.to_matrix(got.0) * report_frame.transpose();
+                center = an.our_centre(&ours);
             }
             _ => break got,
         }
     };
-    let rotation = Convention::PROJECT.to_matrix(internal);
-    let e = Convention::REPORTED.from_matrix(&(rotation * report_frame));
+    // Our head frame's rotation, and the angles shown (those of the frame's own head frame).
+    let rotation = Convention::REPORTED.to_matrix(shown) * report_frame.transpose();
+    let e = shown;
     let truth_euler = truth.map(|t| Convention::REPORTED.from_matrix(&t.rotation));
     let geodesic = truth
         .as_ref()
