@@ -954,21 +954,22 @@ mod tests {
             (h.nod - 2.0).abs() < 1e-9 && h.turn < 1e-9 && h.tilt < 1e-9,
             "{h:?}"
         );
-        // At 80 degrees of yaw a 1 degree nod of the head reads as large, opposite pitch and
-        // roll errors; about the head's axes it is still 1 degree of nod (angles as reported).
+        // At 80 degrees of yaw a 1 degree tilt of the head (about its own z) reads, in the
+        // reported convention R = Rz Ry Rx, as pitch and roll errors of over 5 degrees each;
+        // about the head's axes it is still 1 degree of tilt.
         let c = Convention::REPORTED;
         let truth = EulerDeg::new(10.0, 80.0, 5.0);
-        let nodded = c.to_matrix(truth) * glam::DMat3::from_rotation_x(1f64.to_radians());
-        let p = c.from_matrix(&nodded);
+        let tilted = c.to_matrix(truth) * glam::DMat3::from_rotation_z(1f64.to_radians());
+        let p = c.from_matrix(&tilted);
         let (abs, _) = frame_errors(&[p.as_array()], &[truth.as_array()]);
         assert!(
-            abs[0][0] > 2.0 && abs[0][2] > 2.0,
+            abs[0][0] > 5.0 && abs[0][2] > 5.0,
             "Euler errors {:?}",
             abs[0]
         );
         let h = HeadAxes::of(&[p.as_array()], &[truth.as_array()]);
         assert!(
-            (h.nod - 1.0).abs() < 1e-6 && h.turn < 1e-6 && h.tilt < 1e-6,
+            (h.tilt - 1.0).abs() < 1e-6 && h.turn < 1e-6 && h.nod < 1e-6,
             "{h:?}"
         );
     }
