@@ -903,7 +903,10 @@ mod tests {
         assert!((DVec3::from_array(frontal.center_mm) - want).length() < 1e-9);
         let mut other = l.clone();
         other.rotation = headpose_core::pose::rows(&DMat3::IDENTITY);
-        assert_eq!(placed_label(&other, None).unwrap().center_mm, frontal.center_mm);
+        assert_eq!(
+            placed_label(&other, None).unwrap().center_mm,
+            frontal.center_mm
+        );
         // The truth stays the label's, and its pixel follows the centre.
         assert_eq!(frontal.rotation, l.rotation);
         let px = l.intrinsics.project(want).unwrap();
