@@ -126,7 +126,10 @@ fn short_training_learns_and_resumes() {
     // eval reports Biwi's official angles; the network answers in the internal convention.
     let d = trained.config.decode(y);
     let want = headpose_core::Convention::PROJECT
-        .convert(headpose_core::EulerDeg::new(d[0], d[1], d[2]), headpose_core::Convention::REPORTED)
+        .convert(
+            headpose_core::EulerDeg::new(d[0], d[1], d[2]),
+            headpose_core::Convention::REPORTED,
+        )
         .as_array();
     for k in 0..3 {
         let want = want[k];
