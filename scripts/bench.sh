@@ -146,7 +146,7 @@ INPUTS="$OUT/inputs.bin"
 
 # --- network: ours and torch, alternating --------------------------------------------------------
 parse() { # impl threads round file
-    # RESULT_FAST lines are the fast CPU engine's figures (trainer/src/infer.rs): impl "fast".
+    # RESULT_FAST lines are the fast CPU engine's figures (trainer/src/engine/): impl "fast".
     awk -F'\t' -v i="$1" -v t="$2" -v r="$3" '
         $1 == "RESULT" { printf "%s\t%s\t%s\t%s\t%s\n", i, t, r, $2, $3 }
         $1 == "RESULT_FAST" && i == "ours" { printf "fast\t%s\t%s\t%s\t%s\n", t, r, $2, $3 }' \

@@ -5,7 +5,7 @@ The same network as trainer/src/model.rs: input 1x64x64; unpadded conv 5x5x30 ->
 tanh -> conv 5x5x30 -> pool -> tanh -> conv 4x4x30 -> pool -> tanh -> conv 3x3x30 -> tanh ->
 conv 3x3x120 -> tanh -> fc 120->84 -> tanh -> fc 84->3 (pool before tanh, as ours).
 
-The same training step as trainer/src/train.rs (and trainer/examples/bench.rs): one pass
+The same training step as trainer/src/train/ (and trainer/examples/bench.rs): one pass
 (single) or two weight-shared passes (Siamese), L = L_cnn1 + L_cnn2 + L_siam, each the sum of
 squared errors over the batch, divided by the batch size (`--loss-reduction mean`, the default);
 the loss read back to the host; per-parameter gradient-norm clipping at 1.0; SGD momentum 0.9,

@@ -75,8 +75,8 @@ pub struct HeadPoseNetConfig {
     /// model.json written before it existed) is [`CropGeometry::Planar`], the paper's.
     pub crop: Option<CropGeometry>,
     /// Trained on mirrored frames only (`train --mirror-prob 1`): a network of the other
-    /// projector side, to which every reader of it ([`crate::train::predict_frames`],
-    /// [`crate::eval::Trained::predict`]) gives the input flipped left-right, mapping its answer
+    /// projector side, to which every reader of it ([`crate::frames::predict_frames`],
+    /// [`crate::run::Trained::predict`]) gives the input flipped left-right, mapping its answer
     /// back, so it answers for the frame as given. Absent (every model.json written before it
     /// existed) is false.
     pub mirrored: Option<bool>,
@@ -209,7 +209,7 @@ impl HeadPoseNetConfig {
 
     /// `wider` is this network ([`HeadPoseNetConfig::same_network`] but for its widths) with
     /// some layers wider and none narrower: a run of it can start from this one's weights
-    /// widened ([`crate::infer::Params::widened_to`]).
+    /// widened ([`crate::engine::Params::widened_to`]).
     pub fn widens_to(&self, wider: &Self) -> bool {
         let (a, b) = (self.widths(), wider.widths());
         let narrowed = Self {
@@ -436,9 +436,9 @@ mod tests {
         let before = {
             let _draw = draw_lock();
             device.seed(11);
-            crate::infer::Params::from_burn(&cfg.build(&ad), &cfg).unwrap()
+            crate::engine::Params::from_burn(&cfg.build(&ad), &cfg).unwrap()
         };
-        let now = crate::infer::Params::from_burn(&cfg.init_seeded(&ad, 11), &cfg).unwrap();
+        let now = crate::engine::Params::from_burn(&cfg.init_seeded(&ad, 11), &cfg).unwrap();
         assert_eq!(now, before);
         assert_eq!(weights(&cfg.init_seeded(&device, 11)), want);
         assert_ne!(weights(&cfg.init_seeded(&device, 12)), want);

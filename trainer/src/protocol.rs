@@ -11,7 +11,7 @@ use headpose_realdata::ict3dhp::relative_euler;
 use serde::{Deserialize, Serialize};
 
 use crate::data::{FrameMeta, Source};
-use crate::eval::{MeanStd, Metrics, metrics};
+use crate::metrics::{MeanStd, Metrics, metrics};
 
 /// A real dataset `eval --dataset` knows the protocol of.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]

@@ -3,16 +3,15 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use clap::Parser;
-use headpose_realdata::biwi::{self, BiwiDataset, validation_split};
+use headpose_train::cli::train::{Finetune, finetune_biwi, train_and_report};
 use headpose_train::data::{AugmentConfig, Source};
-use headpose_train::infer::Engine;
+use headpose_train::engine::Engine;
 use headpose_train::model::PoseTarget;
 use headpose_train::preprocess::CropGeometry;
 use headpose_train::train::{
-    AngleWeights, LossOn, LossReduction, LrSchedule, Optimizer, TrainOptions, TrainOutcome,
-    init_model_config, train,
+    AngleWeights, LossOn, LossReduction, LrSchedule, Optimizer, TrainOptions, init_model_config,
 };
 use headpose_train::{BackendKind, HeadPoseNetConfig, TrainConfig};
 
@@ -194,12 +193,6 @@ struct Args {
     quiet: bool,
 }
 
-/// Where to get Biwi, for the message when it is missing.
-const GET_BIWI: &str = "the Biwi Kinect Head Pose database is not redistributable: download \
-    kinect_head_pose_db.tgz from https://data.vision.ee.ethz.ch/cvl/gfanelli/head_pose/head_forest.html \
-    (non-commercial research licence), unpack it and pass --biwi-root PATH/hpdb (or set BIWI_ROOT); \
-    `gen --layout biwi` writes a synthetic folder in the same layout for trying the pipeline";
-
 fn run(a: Args) -> Result<()> {
     if let Some(t) = a.threads {
         rayon::ThreadPoolBuilder::new()
@@ -324,93 +317,16 @@ fn run(a: Args) -> Result<()> {
             init: a.init.clone(),
             ..synthetic()?
         };
-        let outcome = train(&cfg, &opts)?;
-        report(&outcome, &a.out);
-        return Ok(());
+        return train_and_report(&cfg, &opts);
     };
-
-    // Fine-tuning on Biwi: the paper's protocol (train on all but 11 and 12), validated on
-    // whole held-out subjects.
-    let root = a
-        .biwi_root
-        .clone()
-        .with_context(|| format!("--finetune biwi needs --biwi-root DIR: {GET_BIWI}"))?;
-    if !root.exists() {
-        bail!("--biwi-root {} does not exist: {GET_BIWI}", root.display());
-    }
-    let biwi = BiwiDataset::open(&root)
-        .with_context(|| format!("opening the Biwi dataset at {}", root.display()))?;
-    let split = biwi.protocol_split();
-    if split.train.len() < 2 {
-        bail!(
-            "{} has {} training sequences (all but 11 and 12; found {:?}): fine-tuning needs at \
-             least two subjects, one of them held out for validation",
-            root.display(),
-            split.train.len(),
-            biwi.sequence_ids()
-        );
-    }
-    let val = validation_split(&split.train, a.val_fraction);
-    let start = match &a.init {
-        Some(init) => init.clone(),
-        None => {
-            let pre = TrainOptions {
-                out: a.out.join("pretrain"),
-                ..synthetic()?
-            };
-            if !a.quiet {
-                eprintln!("pre-training on synthetic data into {}", pre.out.display());
-            }
-            let outcome = train(&cfg, &pre)?;
-            report(&outcome, &pre.out);
-            if a.stop_after.is_some() && outcome.log.epochs.len() < cfg.epochs {
-                return Ok(());
-            }
-            pre.out
-        }
+    let finetune = Finetune {
+        biwi_root: a.biwi_root.clone(),
+        init: a.init.clone(),
+        epochs: a.finetune_epochs,
+        lr_start: a.finetune_lr_start,
+        lr_end: a.finetune_lr_end,
     };
-    let ft_cfg = cfg
-        .clone()
-        .with_epochs(a.finetune_epochs)
-        .with_lr_start(a.finetune_lr_start)
-        .with_lr_end(a.finetune_lr_end)
-        .with_max_frames(None);
-    let mut sequences = [val.train.clone(), val.test.clone()].concat();
-    sequences.sort_unstable();
-    let val_ids: Vec<u32> = val
-        .test
-        .iter()
-        .map(|&s| biwi::dataset::identity(Some(s)))
-        .collect();
-    if !a.quiet {
-        eprintln!(
-            "fine-tuning on Biwi sequences {:?}, validating on {:?} (test sequences {:?} untouched)",
-            val.train, val.test, split.test
-        );
-    }
-    let ft = TrainOptions {
-        data: vec![Source::Biwi {
-            biwi: root,
-            sequences: Some(sequences),
-        }],
-        init: Some(start),
-        val_identities: Some(val_ids),
-        ..base
-    };
-    let outcome = train(&ft_cfg, &ft)?;
-    report(&outcome, &a.out);
-    Ok(())
-}
-
-fn report(outcome: &TrainOutcome, out: &std::path::Path) {
-    if let (Some(e), Some(m)) = (outcome.log.best_epoch, outcome.log.best_val_mae_mean_deg) {
-        println!(
-            "best epoch {e}: validation MAE {m:.2} degrees (mean of pitch, yaw, roll) on {} frames \
-             of held-out identities; weights in {}",
-            outcome.info.val_frames,
-            out.join("best.bpk").display()
-        );
-    }
+    finetune_biwi(&cfg, &base, &finetune, synthetic)
 }
 
 fn main() -> ExitCode {
