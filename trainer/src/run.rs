@@ -74,8 +74,9 @@ pub struct RunInfo {
     /// `predict --center-px` adds to the depth it measures.
     pub center_offset_mm: f32,
     pub backend: String,
-    /// What computed the training steps: `fast` (the CPU training engine, [`crate::engine::Trainee`])
-    /// or `burn` (burn's autodiff on `backend`). Runs from before the fast engine used burn.
+    /// What computed the training steps: `fast` (the CPU training engine,
+    /// [`crate::engine::Trainee`]) or `burn` (burn's autodiff on `backend`). Runs from before the
+    /// fast engine used burn.
     #[serde(default = "burn_engine")]
     pub engine: String,
     pub burn_version: String,

@@ -7,7 +7,7 @@
 //! Why by hand: a pooled layer's output gradient reaches exactly one convolution output per pool
 //! window and channel (its maximum), so its weight and input gradients need a quarter of a dense
 //! backward's work: for each channel and kernel row, a sum of input window rows weighted by
-//! those gradients, accumulated in registers ([`gather`]); for each input window, a weighted sum
+//! those gradients, accumulated in registers (`gather`); for each input window, a weighted sum
 //! of kernel rows. The batch around these passes is [`super::trainee`]'s.
 
 use pulp::Simd;

@@ -9,7 +9,7 @@ use super::forward::{FastNet, Scratch};
 use super::simd::simd_name;
 use crate::model::{HeadPoseNet, HeadPoseNetConfig};
 
-/// What [`bench`] measured (medians), in the current rayon pool.
+/// What [`bench()`] measured (medians), in the current rayon pool.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct BenchReport {
     pub threads: usize,

@@ -16,7 +16,7 @@
 //!
 //! One frame runs on one thread; a batch runs its frames in parallel with rayon
 //! ([`FastNet::forward_batch`]). The training pass ([`super::backward`]) runs the same
-//! [`layer`] kernel, keeping what its backward pass needs.
+//! `layer` kernel, keeping what its backward pass needs.
 
 use anyhow::Result;
 use pulp::Simd;

@@ -13,7 +13,7 @@
 //!   backward pass);
 //! - [`optim`]: SGD's and Adam's steps in burn's order;
 //! - [`trainee`]: a batch's loss and gradients, the penalties, the step;
-//! - [`bench`]: the engine timed against burn's forward.
+//! - [`bench`](mod@bench): the engine timed against burn's forward.
 //!
 //! Each imports only those before it in this list (and [`crate::model`], [`crate::metrics`],
 //! [`crate::preprocess`]); none imports this file, which only gathers their names.

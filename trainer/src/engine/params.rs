@@ -21,9 +21,10 @@ pub struct LayerShape {
     pub tanh: bool,
 }
 
-/// The network's parameters in the engine's layout, shared by inference ([`FastNet`]) and the
-/// CPU training engine ([`super::trainee::Trainee`]): per layer, weights `[co][ky][kx][ci]` (so that
-/// one kernel row of one output channel is contiguous, as is an input window row of the
+/// The network's parameters in the engine's layout, shared by inference
+/// ([`FastNet`](super::forward::FastNet)) and the CPU training engine
+/// ([`Trainee`](super::trainee::Trainee)): per layer, weights `[co][ky][kx][ci]` (so that one
+/// kernel row of one output channel is contiguous, as is an input window row of the
 /// channels-last activations) and biases `[co]`. Converted from and to burn's module once, so
 /// checkpoints stay burn records.
 #[derive(Debug, Clone, PartialEq)]

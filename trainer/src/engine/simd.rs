@@ -1,6 +1,6 @@
 //! The instruction set the engine runs on, chosen at run time ([`SimdLevel`]), and the tanh
 //! both passes use: a rational approximation that vectorises, the same operations on a vector
-//! ([`tanh_simd`]) as on one value ([`tanh_approx`]).
+//! (`tanh_simd`) as on one value ([`tanh_approx`]).
 //!
 //! Why `pulp` and not the auto-vectoriser: the passes are written with pulp's vector types and
 //! compiled for AVX-512, AVX2 + FMA or plain scalar code inside its runtime dispatch, without
@@ -105,7 +105,8 @@ pub fn tanh_approx(x: f32) -> f32 {
     if x.abs() < TINY { x } else { r }
 }
 
-/// Name of the instruction set [`FastNet::forward`] dispatches to on this CPU.
+/// Name of the instruction set [`FastNet::forward`](super::forward::FastNet::forward) dispatches
+/// to on this CPU.
 pub fn simd_name() -> &'static str {
     struct Name;
     impl pulp::WithSimd for Name {

@@ -155,8 +155,8 @@ impl Trainee {
 
     /// [`Trainee::gradients`] with the losses taken on `head(f(x))` instead of the outputs
     /// `f(x)`: `head` gives the loss-space value and its Jacobian `J[k][m] = d value_k / d f_m`
-    /// ([`HeadPoseNetConfig::angles_and_jacobian`](crate::model::HeadPoseNetConfig::angles_and_jacobian)), the targets are in that
-    /// space, and the gradient goes back through `J^T`. `None` is the identity. `penalty` is
+    /// ([`crate::model::HeadPoseNetConfig::angles_and_jacobian`]), the targets are in that space,
+    /// and the gradient goes back through `J^T`. `None` is the identity. `penalty` is
     /// applied to every residual component.
     pub fn gradients_through(
         &self,

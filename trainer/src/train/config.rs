@@ -124,11 +124,12 @@ pub struct TrainConfig {
     /// The optimiser; absent (every train.json written before it) is the paper's SGD.
     pub optimizer: Option<Optimizer>,
     /// Share of training pairs flipped left-right, labels mirrored with them
-    /// ([`EulerDeg::mirrored`]), and validation on the mean of each frame's plain and mirrored
-    /// predictions (`eval --mirror-average`). A Kinect v1 frame's projector shadows fall on one
-    /// side, so a network that never saw them on the other reads mirrored frames badly; trained
-    /// on both, its two answers for a frame are errors far less alike than its answers on
-    /// other crops of it (docs/experiments.md, "The mirror side, ensembles and the median").
+    /// ([`EulerDeg::mirrored`](headpose_core::EulerDeg::mirrored)), and validation on the mean
+    /// of each frame's plain and mirrored predictions (`eval --mirror-average`). A Kinect v1
+    /// frame's projector shadows fall on one side, so a network that never saw them on the other
+    /// reads mirrored frames badly; trained on both, its two answers for a frame are errors far
+    /// less alike than its answers on other crops of it (docs/experiments.md, "The mirror side,
+    /// ensembles and the median").
     /// Absent (every train.json written before it) is none.
     pub mirror_prob: Option<f64>,
 }

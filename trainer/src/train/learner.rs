@@ -1,4 +1,4 @@
-//! What takes the training steps ([`Learner`]): burn's autodiff and optimiser, or the fast CPU
+//! What takes the training steps (`Learner`): burn's autodiff and optimiser, or the fast CPU
 //! engine, behind one interface, with the batch both see alike: the augmented inputs, the
 //! mirrored pairs and their targets in the loss space. Validation and checkpoints go through it
 //! too, so the loop in [`super`] does not know which engine runs.
