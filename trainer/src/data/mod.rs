@@ -1,29 +1,31 @@
 //! Loading dataset folders into memory as cached wide crops, the split by identity, the
 //! augmentation and the Siamese pair sampler.
 
-use std::io::{BufReader, BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
-use burn::config::Config;
-use headpose_core::{Dataset, DepthImage, FrameLabel};
-use headpose_realdata::biwi::{BiwiDataset, BiwiOptions, Skipped};
-use headpose_realdata::ict3dhp::{IctDataset, IctOptions};
+use headpose_core::FrameLabel;
+use headpose_realdata::biwi::Skipped;
 use indicatif::{ProgressBar, ProgressStyle};
 use rand::Rng;
 use rand::seq::SliceRandom;
-use rand_distr::{Distribution, Normal};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+mod cache;
+mod pairs;
+mod source;
+
+use cache::{cache_key, read_cache, write_cache};
+pub use pairs::{AugmentConfig, PairSampler, augment, pair_ok};
+pub use source::{Opened, Reader, Source};
+
 use crate::preprocess::{
-    self, Crop, CropGeometry, CropSpec, INPUT_SIZE, R_MM, WIDE_FACTOR, WIDE_SIZE, decode, encode,
+    self, Crop, CropGeometry, CropSpec, WIDE_FACTOR, WIDE_SIZE, decode, encode,
 };
 
-/// Bump when the cache layout or the preprocessing changes.
-const CACHE_VERSION: u32 = 2;
-const CACHE_MAGIC: &[u8; 8] = b"HPCROP02";
-const WIDE_PIXELS: usize = WIDE_SIZE * WIDE_SIZE;
+/// Pixels of one wide crop.
+pub(crate) const WIDE_PIXELS: usize = WIDE_SIZE * WIDE_SIZE;
 
 /// What the trainer keeps of a frame besides its crop.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -171,14 +173,6 @@ impl CropStore {
     }
 }
 
-/// FNV-1a, 64 bits: a hash that stays the same across Rust versions (cache keys on disk).
-fn fnv1a(h: &mut u64, bytes: &[u8]) {
-    for &b in bytes {
-        *h ^= b as u64;
-        *h = h.wrapping_mul(0x100000001b3);
-    }
-}
-
 /// Frames kept from `labels` when at most `max` are wanted: evenly spaced, so every identity
 /// of a dataset written identity by identity is still represented.
 pub fn subsample(labels: &[FrameLabel], max: Option<usize>) -> Vec<FrameLabel> {
@@ -188,23 +182,6 @@ pub fn subsample(labels: &[FrameLabel], max: Option<usize>) -> Vec<FrameLabel> {
             .collect(),
         _ => labels.to_vec(),
     }
-}
-
-fn cache_key(labels: &[FrameLabel], geometry: CropGeometry, roll_deg: f64) -> Result<u64> {
-    let mut h = 0xcbf29ce484222325u64;
-    fnv1a(&mut h, &CACHE_VERSION.to_le_bytes());
-    fnv1a(&mut h, serde_json::to_string(&geometry)?.as_bytes());
-    // Unrolled crops keep the keys of the caches written before rolls existed.
-    if roll_deg != 0.0 {
-        fnv1a(&mut h, b"roll");
-        fnv1a(&mut h, &roll_deg.to_le_bytes());
-    }
-    fnv1a(&mut h, &(WIDE_SIZE as u32).to_le_bytes());
-    fnv1a(&mut h, &R_MM.to_le_bytes());
-    for l in labels {
-        fnv1a(&mut h, serde_json::to_string(l)?.as_bytes());
-    }
-    Ok(h)
 }
 
 fn progress(len: u64, msg: &str, show: bool) -> ProgressBar {
@@ -220,157 +197,6 @@ fn progress(len: u64, msg: &str, show: bool) -> ProgressBar {
     );
     pb.set_message(msg.to_string());
     pb
-}
-
-/// Where frames come from: a `gen` folder, or a real dataset (or generated data written in
-/// its layout by `gen --layout`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(untagged)]
-pub enum Source {
-    /// A dataset folder written by `gen` (labels + 16-bit PNG depth).
-    Generated(PathBuf),
-    /// Biwi Kinect Head Pose (`hpdb/NN/`, `faces_0/NN/`, `NN/`, or one folder of frames);
-    /// `sequences: None` = all present.
-    Biwi {
-        biwi: PathBuf,
-        sequences: Option<Vec<u32>>,
-    },
-    /// ICT-3DHP (`NN/depthAligned/`, `NN/polhemusNorm.csv`).
-    Ict3dhp {
-        ict3dhp: PathBuf,
-        sequences: Option<Vec<u32>>,
-    },
-}
-
-impl Source {
-    pub fn root(&self) -> &Path {
-        match self {
-            Source::Generated(p) => p,
-            Source::Biwi { biwi, .. } => biwi,
-            Source::Ict3dhp { ict3dhp, .. } => ict3dhp,
-        }
-    }
-
-    /// The same source with its root made absolute (what a run records to recognise its data).
-    pub fn canonical(&self) -> Source {
-        let abs = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
-        match self {
-            Source::Generated(p) => Source::Generated(abs(p)),
-            Source::Biwi { biwi, sequences } => Source::Biwi {
-                biwi: abs(biwi),
-                sequences: sequences.clone(),
-            },
-            Source::Ict3dhp { ict3dhp, sequences } => Source::Ict3dhp {
-                ict3dhp: abs(ict3dhp),
-                sequences: sequences.clone(),
-            },
-        }
-    }
-
-    /// Open the source: its frames' labels and a way to read their depth.
-    pub fn open(&self, skip_corrupt: bool) -> Result<Opened> {
-        Ok(match self {
-            Source::Generated(dir) => {
-                if !dir.is_dir() {
-                    bail!("dataset folder {} does not exist", dir.display());
-                }
-                let ds = Dataset::open(dir)
-                    .with_context(|| format!("opening dataset {}", dir.display()))?;
-                Opened {
-                    labels: ds.labels.clone(),
-                    skipped: Vec::new(),
-                    notes: head_frame_note(&ds).into_iter().collect(),
-                    report_frame: glam::DMat3::IDENTITY,
-                    reader: Reader::Generated(ds),
-                }
-            }
-            Source::Biwi { biwi, sequences } => {
-                let opts = BiwiOptions {
-                    skip_corrupt,
-                    sequences: sequences.clone(),
-                    ..BiwiOptions::default()
-                };
-                let ds = BiwiDataset::open_with(biwi, &opts)
-                    .with_context(|| format!("opening the Biwi dataset at {}", biwi.display()))?;
-                Opened {
-                    labels: ds.labels(),
-                    skipped: ds.skipped.clone(),
-                    notes: vec![ds.ground_truth_note()],
-                    report_frame: headpose_core::biwi_head_frame().rotation,
-                    reader: Reader::Biwi(ds),
-                }
-            }
-            Source::Ict3dhp { ict3dhp, sequences } => {
-                let opts = IctOptions {
-                    skip_corrupt,
-                    sequences: sequences.clone(),
-                    ..IctOptions::default()
-                };
-                let ds = IctDataset::open_with(ict3dhp, &opts).with_context(|| {
-                    format!("opening the ICT-3DHP dataset at {}", ict3dhp.display())
-                })?;
-                Opened {
-                    labels: ds.labels(),
-                    skipped: ds.skipped.clone(),
-                    notes: ds.notes.clone(),
-                    report_frame: glam::DMat3::IDENTITY,
-                    reader: Reader::Ict3dhp(ds),
-                }
-            }
-        })
-    }
-}
-
-impl From<PathBuf> for Source {
-    fn from(p: PathBuf) -> Source {
-        Source::Generated(p)
-    }
-}
-
-/// A note for ICT datasets written before `gen` recorded its head-frame fit: their
-/// persons were fitted on the whole skin, so their labels differ from today's folders' by a
-/// degree or two per person, and the two should not be mixed in one training set.
-fn head_frame_note(ds: &Dataset) -> Option<String> {
-    let fit = ds.head_frame_fit()?;
-    let today = headpose_core::dataset::HeadFrameFit::default();
-    (fit != today).then(|| {
-        format!(
-            "ICT persons fitted on the {fit} (a folder written before gen recorded its \
-             head-frame fit); today's gen fits the {today}, so the two kinds of folder label the \
-             same head pose differently"
-        )
-    })
-}
-
-/// Reads the depth of a source's frames.
-#[derive(Debug)]
-pub enum Reader {
-    Generated(Dataset),
-    Biwi(BiwiDataset),
-    Ict3dhp(IctDataset),
-}
-
-impl Reader {
-    pub fn load_depth(&self, label: &FrameLabel) -> Result<DepthImage> {
-        Ok(match self {
-            Reader::Generated(ds) => ds.load_depth(label)?,
-            Reader::Biwi(ds) => ds.load_depth(label)?,
-            Reader::Ict3dhp(ds) => ds.load_depth(label)?,
-        })
-    }
-}
-
-/// An opened [`Source`].
-#[derive(Debug)]
-pub struct Opened {
-    pub labels: Vec<FrameLabel>,
-    /// Files left out while opening (with `skip_corrupt`).
-    pub skipped: Vec<Skipped>,
-    /// What the loader wants the user to know (missing sequences, naming found).
-    pub notes: Vec<String>,
-    /// The rotation from the dataset's head frame into ours (identity: the same frame).
-    pub report_frame: glam::DMat3,
-    pub reader: Reader,
 }
 
 /// Crop one labelled frame (wide crop; in the view rolled `roll_deg` about the head centre's
@@ -603,82 +429,6 @@ pub fn load_sources(
     Ok((store, skipped))
 }
 
-fn write_cache(path: &Path, meta: &[FrameMeta], wide: &[u16]) -> Result<()> {
-    if let Some(p) = path.parent() {
-        std::fs::create_dir_all(p)?;
-    }
-    let tmp = path.with_extension("tmp");
-    {
-        let mut w = BufWriter::new(std::fs::File::create(&tmp)?);
-        w.write_all(CACHE_MAGIC)?;
-        w.write_all(&(meta.len() as u64).to_le_bytes())?;
-        w.write_all(&(WIDE_SIZE as u32).to_le_bytes())?;
-        for m in meta {
-            w.write_all(&m.id.to_le_bytes())?;
-            w.write_all(&m.identity.to_le_bytes())?;
-            for a in m.angles {
-                w.write_all(&a.to_le_bytes())?;
-            }
-            w.write_all(&m.center_offset_mm.to_le_bytes())?;
-            for r in m.ray {
-                w.write_all(&r.to_le_bytes())?;
-            }
-        }
-        let mut bytes = Vec::with_capacity(wide.len() * 2);
-        for v in wide {
-            bytes.extend_from_slice(&v.to_le_bytes());
-        }
-        w.write_all(&bytes)?;
-        w.flush()?;
-    }
-    std::fs::rename(&tmp, path)?;
-    Ok(())
-}
-
-/// `Ok(None)` when there is no cache file or it is not ours / truncated (it is then rebuilt).
-type CacheContents = (Vec<FrameMeta>, Vec<u16>);
-
-fn read_cache(path: &Path) -> Result<Option<CacheContents>> {
-    let Ok(f) = std::fs::File::open(path) else {
-        return Ok(None);
-    };
-    let mut r = BufReader::new(f);
-    let mut all = Vec::new();
-    r.read_to_end(&mut all)?;
-    if all.len() < 20 || &all[..8] != CACHE_MAGIC {
-        return Ok(None);
-    }
-    let u64_at = |o: usize| u64::from_le_bytes(all[o..o + 8].try_into().unwrap());
-    let u32_at = |o: usize| u32::from_le_bytes(all[o..o + 4].try_into().unwrap());
-    let f32_at = |o: usize| f32::from_le_bytes(all[o..o + 4].try_into().unwrap());
-    let n = u64_at(8) as usize;
-    if u32_at(16) as usize != WIDE_SIZE {
-        return Ok(None);
-    }
-    let rec = 8 + 4 + 12 + 4 + 8;
-    let need = 20 + n * rec + n * WIDE_PIXELS * 2;
-    if all.len() != need {
-        return Ok(None);
-    }
-    let mut meta = Vec::with_capacity(n);
-    for i in 0..n {
-        let o = 20 + i * rec;
-        meta.push(FrameMeta {
-            dataset: 0,
-            id: u64_at(o),
-            identity: u32_at(o + 8),
-            angles: [f32_at(o + 12), f32_at(o + 16), f32_at(o + 20)],
-            center_offset_mm: f32_at(o + 24),
-            ray: [f32_at(o + 28), f32_at(o + 32)],
-        });
-    }
-    let wide = all[20 + n * rec..]
-        .chunks_exact(2)
-        .map(|c| u16::from_le_bytes([c[0], c[1]]))
-        .collect();
-    Ok(Some((meta, wide)))
-}
-
 /// Split frame indices into (train, validation) by identity: a shuffled `val_fraction` of the
 /// identities (at least one) is held out. Never splits an identity's frames.
 pub fn split_by_identity(
@@ -731,146 +481,11 @@ pub fn split_by_identities(
     Ok((train, val, ids))
 }
 
-/// Augmentation (training only).
-#[derive(Config, Debug, PartialEq)]
-pub struct AugmentConfig {
-    /// Probability of the paper's patch augmentation: a sub-window anchored at a corner, a side
-    /// or the centre of the crop, resized back to 64x64.
-    #[config(default = 0.5)]
-    pub patch_prob: f64,
-    /// Smallest patch side, as a fraction of the crop side.
-    #[config(default = 0.75)]
-    pub patch_min: f64,
-    /// Crop-centre jitter, mm on the head plane (uniform in +-this, x and y).
-    #[config(default = 15.0)]
-    pub center_jitter_mm: f64,
-    /// Crop-size jitter (uniform in +-this fraction; the real Z is imprecise too).
-    #[config(default = 0.05)]
-    pub scale_jitter: f64,
-    /// Gaussian depth noise: sigma drawn uniformly in [0, this] mm per crop.
-    #[config(default = 4.0)]
-    pub noise_mm: f64,
-}
-
-impl AugmentConfig {
-    pub fn none() -> Self {
-        AugmentConfig::new()
-            .with_patch_prob(0.0)
-            .with_center_jitter_mm(0.0)
-            .with_scale_jitter(0.0)
-            .with_noise_mm(0.0)
-    }
-}
-
-/// An augmented network input from a wide crop.
-pub fn augment(wide: &Crop, cfg: &AugmentConfig, rng: &mut impl Rng) -> Vec<f32> {
-    // The crop box (w = f R / Z) spans R = 300 mm of the head plane across 64 pixels.
-    let mm_per_px = (R_MM / INPUT_SIZE as f64) as f32;
-    let half = wide.size as f32 / 2.0;
-    let mut side = INPUT_SIZE as f32;
-    if cfg.scale_jitter > 0.0 {
-        side *= 1.0 + rng.random_range(-cfg.scale_jitter..=cfg.scale_jitter) as f32;
-    }
-    let mut c = [half, half];
-    if cfg.center_jitter_mm > 0.0 {
-        let j = cfg.center_jitter_mm as f32 / mm_per_px;
-        for v in &mut c {
-            *v += rng.random_range(-j..=j);
-        }
-    }
-    // Keep the window inside the wide crop.
-    let lim = (half - side / 2.0).max(0.0);
-    for v in &mut c {
-        *v = v.clamp(half - lim, half + lim);
-    }
-    if cfg.patch_prob > 0.0 && rng.random_bool(cfg.patch_prob.clamp(0.0, 1.0)) {
-        let f = rng.random_range(cfg.patch_min.min(1.0)..=1.0) as f32;
-        let anchor = rng.random_range(0..9);
-        let (ax, ay) = ((anchor % 3) as f32 - 1.0, (anchor / 3) as f32 - 1.0);
-        let shift = side * (1.0 - f) / 2.0;
-        c = [c[0] + ax * shift, c[1] + ay * shift];
-        side *= f;
-    }
-    let mut win = preprocess::window(wide, c, side, INPUT_SIZE);
-    if cfg.noise_mm > 0.0 {
-        let sigma = rng.random_range(0.0..=cfg.noise_mm) as f32;
-        if sigma > 0.0 {
-            let n = Normal::new(0.0f32, sigma).expect("positive sigma");
-            for v in &mut win.data {
-                if !v.is_nan() {
-                    *v += n.sample(rng);
-                }
-            }
-        }
-    }
-    preprocess::normalise(&win)
-}
-
-/// Whether two frames may form a Siamese pair: all three angles differ by at least `min_deg`.
-pub fn pair_ok(a: &[f32; 3], b: &[f32; 3], min_deg: f32) -> bool {
-    (0..3).all(|k| (a[k] - b[k]).abs() >= min_deg)
-}
-
-/// Draws Siamese pairs anew each epoch. Remembers the frames that have no partner at all.
-#[derive(Debug, Clone)]
-pub struct PairSampler {
-    angles: Vec<[f32; 3]>,
-    min_deg: f32,
-    lonely: Vec<bool>,
-}
-
-impl PairSampler {
-    pub fn new(angles: Vec<[f32; 3]>, min_deg: f32) -> Self {
-        let n = angles.len();
-        PairSampler {
-            angles,
-            min_deg,
-            lonely: vec![false; n],
-        }
-    }
-
-    /// One epoch: every frame (in random order) with a uniformly random valid partner; frames
-    /// without any partner are left out. Indices are into the `angles` given to `new`.
-    pub fn epoch(&mut self, rng: &mut impl Rng) -> Vec<(usize, usize)> {
-        let n = self.angles.len();
-        let mut order: Vec<usize> = (0..n).collect();
-        order.shuffle(rng);
-        let mut pairs = Vec::with_capacity(n);
-        for &i in &order {
-            if self.lonely[i] {
-                continue;
-            }
-            let a = self.angles[i];
-            let mut found = None;
-            for _ in 0..64 {
-                let j = rng.random_range(0..n);
-                if pair_ok(&a, &self.angles[j], self.min_deg) {
-                    found = Some(j);
-                    break;
-                }
-            }
-            if found.is_none() {
-                // Rare partners: collect them all and draw one uniformly.
-                let all: Vec<usize> = (0..n)
-                    .filter(|&j| pair_ok(&a, &self.angles[j], self.min_deg))
-                    .collect();
-                if all.is_empty() {
-                    self.lonely[i] = true;
-                } else {
-                    found = Some(all[rng.random_range(0..all.len())]);
-                }
-            }
-            if let Some(j) = found {
-                pairs.push((i, j));
-            }
-        }
-        pairs
-    }
-}
-
 #[cfg(test)]
 mod tests {
+    use super::source::head_frame_note;
     use super::*;
+    use headpose_core::Dataset;
 
     /// A Biwi-like label: true pose (ours) `rotation` at `centre`, the dataset's own position
     /// `b` (our head frame) away from it.
