@@ -26,10 +26,10 @@ if [[ -z "${GEN:-}" ]]; then
   GEN=${CARGO_TARGET_DIR:-target}/release/gen
 fi
 echo "== machine: $(nproc) cores, $(uname -m); GPU: $(command -v nvidia-smi >/dev/null && nvidia-smi --query-gpu=name --format=csv,noheader | head -1 || echo '?')"
-echo "== stages, embedded head with body and hair (default scene), Kinect v1 640x480"
+echo "== stages, the default head (ICT FaceKit, compact) with body and hair (default scene), Kinect v1 640x480"
 timeout 150 "$GEN" bench --renderer cpu,wgpu --frames "$FRAMES" --threads "$THREADS"
 echo
-echo "== render cost by triangles and resolution, head alone (1 CPU thread for geometry)"
+echo "== render cost by triangles and resolution, procedural head alone (1 CPU thread for geometry)"
 timeout 150 "$GEN" bench --renderer cpu,wgpu --frames "$((FRAMES / 2))" --threads 1 --sweep --no-body --no-hair \
   | sed -n '/^render only/,$p'
 if [[ "${PARITY:-1}" == 1 ]] && command -v cargo >/dev/null; then

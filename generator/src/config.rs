@@ -18,8 +18,15 @@ pub struct GenConfig {
     pub seed: u64,
     pub camera: CameraPreset,
     pub intrinsics: Intrinsics,
-    /// `default`, an ICT FaceKit folder, or a mesh file.
+    /// `default`, `procedural`, an ICT FaceKit folder, a compact model file, or a mesh file.
     pub meshes: String,
+    /// The compact ICT FaceKit model's content where `meshes` reads one (`default`, the embedded
+    /// model, or a compact file): `ict-compact-` and the CRC-32 of its payload, so that a folder
+    /// is only extended from the same model. Absent for other sources, and in folders written
+    /// before it was recorded, whose `default` was the procedural head: those are not resumed
+    /// with today's `default`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub model: Option<String>,
     /// Identity numbers drawn from, `[start, end)`.
     pub identities: [u32; 2],
     /// Standard deviation of the ICT identity weights (1 = the model's own spread).

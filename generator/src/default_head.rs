@@ -1,9 +1,9 @@
-//! The embedded default head: a procedural mesh built in code, so `gen` works with no files.
+//! The procedural head (`--meshes procedural`): a mesh built in code, needing no data at all.
 //!
-//! It is a fallback, clearly weaker than real meshes: a smooth union of ellipsoids and capsules
+//! It is a fallback, clearly weaker than real meshes (the default, the compact ICT FaceKit): a smooth union of ellipsoids and capsules
 //! (cranium, lower face, nose, brow ridge, ears, eyeballs in their sockets, neck) sampled along
 //! rays from a centre into a latitude-longitude grid of about 30k triangles. Identities vary the
-//! proportions; there are no expressions. Use `--meshes` with the ICT FaceKit for real training.
+//! proportions; there are no expressions. The golden depth images and the sensor tests use it.
 
 use glam::Vec3;
 use rand::{Rng, SeedableRng};

@@ -1,4 +1,5 @@
-//! The ICT FaceKit morphable head (see `../shared/meshes/README.md`).
+//! The ICT FaceKit morphable head (see `../shared/meshes/README.md`), read from its OBJ folder;
+//! [`crate::ict_compact`] stores the same model in one small file (`--meshes default`).
 //!
 //! Topology (faces, materials) comes from `generic_neutral_mesh.obj` only; identity and
 //! expression files contribute vertex positions (`v` lines), which is what both the stripped

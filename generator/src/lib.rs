@@ -10,6 +10,7 @@ pub mod gpu;
 pub mod head;
 pub mod head_fit;
 pub mod ict;
+pub mod ict_compact;
 pub mod layout;
 pub mod mesh;
 pub mod raster;

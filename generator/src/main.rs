@@ -47,6 +47,24 @@ enum Command {
     /// (with its identity shape) is fitted into the mesh by point-to-plane ICP. Prints the
     /// rotation and offset and writes a head_frame.json with --out.
     HeadFrame(HeadFrameArgs),
+    /// Write the compact ICT FaceKit model (what `--meshes default` embeds, see meshes/README.md)
+    /// from an ICT FaceKit folder: the rendered neutral, the identities and the expressions,
+    /// offsets quantised to --step-mm.
+    PackIct(PackIctArgs),
+}
+
+#[derive(Debug, Args)]
+struct PackIctArgs {
+    /// The ICT FaceKit folder (FaceXModel/ or its parent), e.g. upstream's with 100 identities.
+    #[arg(long, env = "HEADPOSE_ICT")]
+    ict: PathBuf,
+    /// The compact file to write (e.g. meshes/ict-facekit-compact.bin, embedded at build time).
+    #[arg(long)]
+    out: PathBuf,
+    /// Quantisation step of the offsets in mm (a shape too large for 32,000 steps gets a
+    /// coarser one).
+    #[arg(long, default_value_t = headgen::ict_compact::DEFAULT_STEP_MM)]
+    step_mm: f32,
 }
 
 #[derive(Debug, Args)]
@@ -98,8 +116,10 @@ struct PreviewArgs {
 
 #[derive(Debug, Args)]
 struct SceneArgs {
-    /// Head meshes: `default` (embedded procedural head, a weak fallback), an ICT FaceKit folder
-    /// (FaceXModel/ or its parent), or one .obj/.gltf/.glb file (cm, +Y up, facing +Z).
+    /// Head meshes: `default` (the ICT FaceKit, its compact form embedded in gen: 60 identities,
+    /// 57 expressions), an ICT FaceKit folder (FaceXModel/ or its parent), a compact model file
+    /// (`gen pack-ict`), `procedural` (a head of ellipsoids built in code, a weak fallback), or
+    /// one .obj/.gltf/.glb file (cm, +Y up, facing +Z).
     #[arg(long, default_value = "default", env = "HEADPOSE_MESHES")]
     meshes: String,
     /// Camera: kinect-v1 (Biwi), ict3dhp, kinect-v2, or custom:fx,fy,cx,cy,width,height
@@ -222,7 +242,7 @@ struct BenchArgs {
     /// Thread counts to measure, comma separated.
     #[arg(long, default_value = "1,2", value_delimiter = ',')]
     threads: Vec<usize>,
-    /// Also sweep triangle count (default head at several grid sizes) and resolution.
+    /// Also sweep triangle count (procedural head at several grid sizes) and resolution.
     #[arg(long)]
     sweep: bool,
     /// Renderers to measure, comma separated: cpu, wgpu.
@@ -264,6 +284,7 @@ fn run() -> Result<()> {
             Ok(())
         }
         Some(Command::HeadFrame(h)) => head_frame(&h),
+        Some(Command::PackIct(p)) => pack_ict(&p),
         None => gen_dataset(cli.generate),
     }
 }
@@ -287,6 +308,26 @@ fn head_frame(h: &HeadFrameArgs) -> Result<()> {
             .with_context(|| format!("writing {}", out.display()))?;
         println!("wrote {}", out.display());
     }
+    Ok(())
+}
+
+fn pack_ict(p: &PackIctArgs) -> Result<()> {
+    let started = std::time::Instant::now();
+    let model = headgen::ict::IctModel::load(&p.ict)
+        .with_context(|| format!("reading the ICT FaceKit at --ict {}", p.ict.display()))?;
+    let bytes = headgen::ict_compact::write(&model, p.step_mm, &p.out)
+        .with_context(|| format!("writing {}", p.out.display()))?;
+    println!(
+        "wrote {}: {} ({} vertices, {} triangles, {} identities, {} expressions, step {} mm) in {:.1} s",
+        p.out.display(),
+        human_bytes(bytes),
+        model.neutral.positions.len(),
+        model.neutral.triangles.len(),
+        model.identities.len(),
+        model.expressions.len(),
+        p.step_mm,
+        started.elapsed().as_secs_f64()
+    );
     Ok(())
 }
 
@@ -361,8 +402,7 @@ fn build_config(
         .validate(&intrinsics)
         .map_err(anyhow::Error::msg)?;
     let mut identities = parse_identities(&scene.identities)?;
-    let static_mesh = scene.meshes != "default" && !std::path::Path::new(&scene.meshes).is_dir();
-    if static_mesh {
+    if !headgen::head::varies_by_identity(&scene.meshes) {
         identities = 0..1;
     }
     let source = HeadSource::load(&scene.meshes, identities.clone(), scene.identity_scale)
@@ -373,6 +413,7 @@ fn build_config(
         camera,
         intrinsics,
         meshes: scene.meshes.clone(),
+        model: source.model.clone(),
         identities: [identities.start, identities.end],
         identity_scale: scene.identity_scale,
         expressions: ExpressionSampling {
@@ -514,15 +555,15 @@ fn bench(b: BenchArgs) -> Result<()> {
         }
     }
     if b.sweep {
-        println!("\nrender only, 1 thread, default head:");
+        println!("\nrender only, 1 thread, procedural head:");
         println!(
             "{:>10} {:>12} {:>8} {:>12} {:>12}",
             "triangles", "resolution", "renderer", "frames/s", "ms/frame"
         );
         for (lat, lon) in [(31, 32), (61, 64), (121, 128), (241, 256), (481, 512)] {
             let mut scene_cfg = cfg.clone();
-            scene_cfg.meshes = "default".into();
-            let mut src = HeadSource::load("default", 0..1, 1.0)?;
+            scene_cfg.meshes = headgen::head::PROCEDURAL_SPEC.into();
+            let mut src = HeadSource::load(headgen::head::PROCEDURAL_SPEC, 0..1, 1.0)?;
             let m = headgen::default_head::build_with(0, lat, lon);
             src.set_single_mesh(m);
             for scale in [0.5, 1.0, 2.0] {

@@ -1,4 +1,4 @@
-//! Rendered fixtures: small golden depth images of the embedded head at known poses, rendered
+//! Rendered fixtures: small golden depth images of the procedural head at known poses, rendered
 //! clean (no sensor effects) and compared with tolerances. Regenerate after an intended change
 //! with `UPDATE_GOLDEN=1 cargo test -p headpose-gen --test golden` and look at the diff.
 
@@ -25,7 +25,7 @@ fn camera() -> Intrinsics {
 fn render(pitch: f64, yaw: f64, roll: f64, c: [f64; 3]) -> DepthImage {
     // Built once for all renders of all tests.
     static SOURCE: std::sync::OnceLock<HeadSource> = std::sync::OnceLock::new();
-    let source = SOURCE.get_or_init(|| HeadSource::load("default", 0..1, 1.0).unwrap());
+    let source = SOURCE.get_or_init(|| HeadSource::load("procedural", 0..1, 1.0).unwrap());
     let pose = HeadPose::from_euler(EulerDeg::new(pitch, yaw, roll), DVec3::from_array(c));
     render_pose(source, 0, &pose, &camera(), &Sensor::Clean, 0)
 }
@@ -37,7 +37,7 @@ fn golden_path(name: &str) -> PathBuf {
 }
 
 #[test]
-fn embedded_head_matches_golden_depth_images() {
+fn procedural_head_matches_golden_depth_images() {
     let update = std::env::var_os("UPDATE_GOLDEN").is_some();
     for (name, p, y, r, c) in CASES {
         let img = render(p, y, r, c);

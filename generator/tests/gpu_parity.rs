@@ -46,10 +46,10 @@ fn context() -> Option<&'static GpuContext> {
 
 fn source() -> &'static HeadSource {
     static SOURCE: OnceLock<HeadSource> = OnceLock::new();
-    SOURCE.get_or_init(|| HeadSource::load("default", 0..1, 1.0).expect("embedded head"))
+    SOURCE.get_or_init(|| HeadSource::load("procedural", 0..1, 1.0).expect("procedural head"))
 }
 
-/// Camera-frame geometry of the embedded head at a pose, with body and hair when `scene`.
+/// Camera-frame geometry of the procedural head at a pose, with body and hair when `scene`.
 fn geometry(
     pitch: f64,
     yaw: f64,

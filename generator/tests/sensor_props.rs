@@ -1,4 +1,4 @@
-//! Property tests of the sensor models on synthetic scenes (planes, a step, the embedded head):
+//! Property tests of the sensor models on synthetic scenes (planes, a step, the procedural head):
 //! Kinect v1 quantisation and projector shadows against kinect.md's formulas, Kinect v2's
 //! time-of-flight behaviour, determinism per seed, and a hole-free `clean` sensor.
 
@@ -119,10 +119,10 @@ fn edges(img: &DepthImage, zn: f32) -> (u32, u32, u32, u32) {
 
 fn head() -> &'static HeadSource {
     static SOURCE: std::sync::OnceLock<HeadSource> = std::sync::OnceLock::new();
-    SOURCE.get_or_init(|| HeadSource::load("default", 0..1, 1.0).unwrap())
+    SOURCE.get_or_init(|| HeadSource::load("procedural", 0..1, 1.0).unwrap())
 }
 
-/// The embedded head at a pose, as a scene.
+/// The procedural head at a pose, as a scene.
 fn head_scene(pitch: f64, yaw: f64, roll: f64, z: f64) -> Scene {
     let src = head();
     let mut local = Vec::new();

@@ -103,7 +103,9 @@ fn gen_writes_a_labelled_dataset() {
         assert!(s.pitch.abs() <= 60.0 && s.yaw.abs() <= 75.0 && s.roll.abs() <= 50.0);
         let uv = l.intrinsics.project(l.pose().center).unwrap();
         assert!((uv.x - l.center_px[0]).abs() < 1e-6 && (uv.y - l.center_px[1]).abs() < 1e-6);
-        assert!(l.identity < 100 && l.mesh.starts_with("default:"));
+        // The default head source: ICT FaceKit persons (the compact model inside gen).
+        assert!(l.identity < 100 && l.mesh.starts_with("ict:"), "{}", l.mesh);
+        assert_eq!(l.expressions.len(), 2);
         assert!(out.join(l.exr.as_ref().unwrap()).is_file());
     }
 }

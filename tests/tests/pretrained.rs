@@ -29,8 +29,9 @@ fn mae(report: &serde_json::Value) -> [f64; 3] {
 }
 
 #[test]
-fn the_built_in_model_reads_the_embedded_head() {
-    // The embedded procedural head is not what the network trained on (ICT FaceKit persons):
+fn the_built_in_model_reads_the_procedural_head() {
+    // The procedural head (`--meshes procedural`) is not what the network trained on (ICT
+    // FaceKit persons):
     // measured 3.63 / 3.25 / 4.15 degrees on 200 frames (X6), against 28 / 26 / 33 for the constant
     // mean pose. 8 degrees leaves room for 24 frames' sampling error, not for a broken model.
     let tmp = tempfile::tempdir().unwrap();
@@ -43,6 +44,8 @@ fn the_built_in_model_reads_the_embedded_head() {
         s(&data),
         "--identities",
         "1000..1008",
+        "--meshes",
+        "procedural",
     ];
     ok("gen", &[&gen_args[..], &["--seed", "9", "-q"]].concat());
     let table = ok("eval", &["--data", s(&data), "--out", s(&out), "--quiet"]);
@@ -52,7 +55,7 @@ fn the_built_in_model_reads_the_embedded_head() {
     let m = mae(&v);
     assert!(
         m.iter().all(|&e| e < 8.0),
-        "built-in model MAE {m:?} on the embedded head"
+        "built-in model MAE {m:?} on the procedural head"
     );
     assert_eq!(v["model"], "built-in:trainer/pretrained", "{v}");
     // A --model that is not there is an error naming it, not a silent fall-back to this one.
@@ -117,10 +120,10 @@ fn the_built_in_model_reads_the_real_biwi_fixtures() {
 }
 
 #[test]
-fn the_shipped_pair_reads_the_embedded_head() {
+fn the_shipped_pair_reads_the_procedural_head() {
     // trainer/pair: Y2 and K4, the network of the other projector side (model.mirrored), read
-    // as one ensemble. Measured on 200 frames of the embedded head (`gen --count 200 --seed 9`,
-    // one crop): Y2 3.48 / 3.18 / 4.16, K4 3.72 / 2.96 / 4.16, the pair 3.46 / 2.90 / 4.11;
+    // as one ensemble. Measured on 200 frames of the procedural head (`gen --count 200 --seed 9
+    // --meshes procedural`, one crop): Y2 3.48 / 3.18 / 4.16, K4 3.72 / 2.96 / 4.16, the pair 3.46 / 2.90 / 4.11;
     // three turns, median 3.50 / 2.91 / 4.13. K4 answers for the frame as given only if
     // its input is flipped and its answer mirrored back: either step alone turns the signs of
     // yaw and roll, tens of degrees off at these poses.
@@ -138,7 +141,11 @@ fn the_shipped_pair_reads_the_embedded_head() {
     let gen_args = ["--count", "24", "--out", s(&data), "--seed", "9", "-q"];
     ok(
         "gen",
-        &[&gen_args[..], &["--identities", "1000..1008"]].concat(),
+        &[
+            &gen_args[..],
+            &["--identities", "1000..1008", "--meshes", "procedural"],
+        ]
+        .concat(),
     );
     let read = |name: &str, extra: &[&str]| -> serde_json::Value {
         let out = tmp.path().join(name);

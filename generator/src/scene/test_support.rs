@@ -1,4 +1,4 @@
-//! What the scene's tests share: the embedded head, poses, parameter sets with parts switched
+//! What the scene's tests share: the procedural head, poses, parameter sets with parts switched
 //! off, and renders of a head with its scene.
 
 use glam::{DVec3, Vec3};
