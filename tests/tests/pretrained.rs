@@ -65,6 +65,9 @@ fn the_built_in_model_reads_the_procedural_head() {
         err.contains("no-such-run") && err.contains("does not exist"),
         "{err}"
     );
+    // No frames is an error, not a perfect score.
+    let err = fails("eval", &["--data", s(&data), "--max-frames", "0"]);
+    assert!(err.contains("--max-frames 0"), "{err}");
 }
 
 #[test]

@@ -119,6 +119,10 @@ pub fn evaluate_crops(
     let Some(store) = stores.first() else {
         bail!("nothing to evaluate");
     };
+    // No frame scores a perfect 0: say so instead of writing a report of nothing.
+    if store.is_empty() {
+        bail!("no frames to evaluate (every frame was left out, e.g. as corrupt)");
+    }
     for (i, s) in stores.iter().enumerate().skip(1) {
         let same = s.len() == store.len()
             && s.meta

@@ -5,7 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 use glam::DMat3;
 use headpose_core::pose::geodesic_deg;
 
@@ -50,6 +50,9 @@ pub struct Eval {
 
 /// Run `eval` as `a` says.
 pub fn run(a: &Eval) -> Result<()> {
+    if a.max_frames == Some(0) {
+        bail!("--max-frames 0 evaluates no frame: give 1 or more, or leave it out for every frame");
+    }
     let mut trained = load_ensemble(
         a.model.as_deref(),
         &a.ensemble,
