@@ -19,7 +19,7 @@ pub use crate::engine::default_engine;
 pub use crate::frames::{mirror_mean, predict_frames_fast, unmirror};
 pub use crate::metrics::{
     HeadAxes, MeanStd, Metrics, PerAngle, PerPerson, YAW_BAND_EDGES, YawBand, frame_errors,
-    head_axis_errors, metrics, per_person, to_reported, yaw_bands,
+    head_axis_errors, metrics, per_person, yaw_bands,
 };
 pub use crate::run::{
     Trained, load_model, load_pretrained, load_trained, load_trained_with, pretrained,

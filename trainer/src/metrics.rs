@@ -48,20 +48,6 @@ pub struct Metrics {
     pub share_all_angles_under_15: f64,
 }
 
-/// Angles (pitch, yaw, roll) of the internal convention, as reported
-/// ([`Convention::REPORTED`]), through the matrix.
-pub fn to_reported(angles: &[[f64; 3]]) -> Vec<[f64; 3]> {
-    angles
-        .iter()
-        .map(|a| {
-            let e = EulerDeg::new(a[0], a[1], a[2]);
-            Convention::PROJECT
-                .convert(e, Convention::REPORTED)
-                .as_array()
-        })
-        .collect()
-}
-
 /// Per-frame absolute errors (pitch, yaw, roll) and geodesic errors; angles as reported
 /// ([`Convention::REPORTED`]).
 pub fn frame_errors(pred: &[[f64; 3]], truth: &[[f64; 3]]) -> (Vec<[f64; 3]>, Vec<f64>) {
