@@ -11,7 +11,7 @@
 
 use glam::{DMat3, DVec3, Vec3};
 
-use crate::ict::{IctModel, align_rigidly};
+use crate::ict::IctModel;
 use crate::mesh::Mesh;
 
 /// The result of [`fit_frame`]: `p_ours = rotation * p_mesh + offset` (mm).
@@ -175,8 +175,7 @@ impl FrameFit {
     }
 }
 
-/// The person of identity `weights`, aligned on the narrow face and its eyes to the neutral's
-/// as [`IctModel::sample_person`] aligns a drawn person.
+/// The person of identity `weights`, placed in the head frame as a drawn person is.
 fn aligned_person(ict: &IctModel, weights: &[f64]) -> Vec<Vec3> {
     let mut out = ict.neutral.positions.clone();
     for (w, id) in weights.iter().zip(&ict.identities) {
@@ -186,17 +185,7 @@ fn aligned_person(ict: &IctModel, weights: &[f64]) -> Vec<Vec3> {
             }
         }
     }
-    align_rigidly(&mut out, &ict.neutral.positions, &ict.rigid);
-    if !ict.eyes.is_empty() {
-        let c = |v: &[Vec3]| {
-            ict.eyes
-                .iter()
-                .fold(DVec3::ZERO, |s, &i| s + v[i as usize].as_dvec3())
-                / ict.eyes.len() as f64
-        };
-        let shift = (c(&ict.neutral.positions) - c(&out)).as_vec3();
-        out.iter_mut().for_each(|p| *p += shift);
-    }
+    ict.align_to_head_frame(&mut out);
     out
 }
 

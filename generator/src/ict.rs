@@ -239,14 +239,22 @@ impl IctModel {
                 *o += *d * *wi;
             }
         }
-        align_rigidly(&mut out, &self.neutral.positions, &self.rigid);
+        self.align_to_head_frame(&mut out);
+        out
+    }
+
+    /// Put a person's vertices in the head frame: rotated so that the narrow face best fits the
+    /// neutral's, and moved so that the eyeball centroid lies where the neutral's does. Every
+    /// person is placed this way, drawn ([`IctModel::sample_person`]) or fitted to a mesh
+    /// ([`crate::head_fit`]), so that their poses mean the same thing.
+    pub fn align_to_head_frame(&self, verts: &mut [Vec3]) {
+        align_rigidly(verts, &self.neutral.positions, &self.rigid);
         if !self.eyes.is_empty() {
             let shift = (centroid(&self.neutral.positions, &self.eyes)
-                - centroid(&out, &self.eyes))
+                - centroid(verts, &self.eyes))
             .as_vec3();
-            out.iter_mut().for_each(|p| *p += shift);
+            verts.iter_mut().for_each(|p| *p += shift);
         }
-        out
     }
 
     /// Draw a few expression weights: each of `count` expressions in [0, max], with the

@@ -294,19 +294,12 @@ fn resume_point(path: &Path, ids: &[u64]) -> Result<usize, WriteError> {
 }
 
 fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
-    let tmp = path.with_extension(format!(
-        "{}.tmp",
-        path.extension()
-            .map(|e| e.to_string_lossy().to_string())
-            .unwrap_or_default()
-    ));
-    fs::write(&tmp, bytes).map_err(io(&tmp))?;
-    fs::rename(&tmp, path).map_err(io(path))
+    headpose_core::files::write_atomic(path, bytes).map_err(io(path))
 }
 
 fn write_exr(path: &Path, w: usize, h: usize, depth: &[f32]) -> Result<(), WriteError> {
     use exr::prelude::*;
-    let tmp = path.with_extension("exr.tmp");
+    let tmp = headpose_core::files::temporary_name(path);
     let channel = SpecificChannels::build()
         .with_channel("Z")
         .with_pixel_fn(|p: Vec2<usize>| (depth[p.1 * w + p.0],));

@@ -8,9 +8,10 @@ use headpose_tests::{fails, ok, shared};
 
 /// Bounds on the built-in network's mean geodesic error (degrees) on the real fixture frames,
 /// read with the paper's protocol (`eval --dataset biwi`, three anchor passes). Measured 4.95 on
-/// M05's three frames (sequence 11) and 1.43 on F01's four (sequence 01); the bounds leave room
-/// for platform rounding, while a wrong angle convention or an unmapped head frame (about 9 and
-/// 2.5 degrees) breaks them.
+/// M05's three frames (sequence 11) and 1.43 on F01's four (sequence 01); the bounds leave that
+/// much room again. The mistakes they guard against are of a larger order (the demo convention's
+/// reading of frame 11/00100 is 9 degrees of roll off; the frames' own rotation is 2.5 degrees),
+/// though the bounds were not measured against those mistakes.
 const GEODESIC_BOUND_M05: f64 = 6.5;
 const GEODESIC_BOUND_F01: f64 = 2.5;
 

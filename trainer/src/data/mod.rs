@@ -78,24 +78,24 @@ impl CropStore {
             .zip(angles)
             .map(|(m, a)| {
                 let r = Convention::PROJECT.to_matrix(EulerDeg::new(a[0], a[1], a[2]));
-                let q = self
-                    .report_frames
-                    .get(m.dataset as usize)
-                    .copied()
-                    .unwrap_or(glam::DMat3::IDENTITY);
+                let q = self.report_frame(m.dataset);
                 Convention::REPORTED.from_matrix(&(r * q)).as_array()
             })
             .collect()
     }
 
+    /// The rotation from dataset `dataset`'s head frame into ours (identity where unrecorded).
+    fn report_frame(&self, dataset: u16) -> glam::DMat3 {
+        self.report_frames
+            .get(dataset as usize)
+            .copied()
+            .unwrap_or(glam::DMat3::IDENTITY)
+    }
+
     /// [`CropStore::reported`] angles as a rotation of our head frame (the inverse).
     pub fn our_rotation(&self, i: usize, reported: [f64; 3]) -> glam::DMat3 {
         use headpose_core::{Convention, EulerDeg};
-        let q = self
-            .report_frames
-            .get(self.meta[i].dataset as usize)
-            .copied()
-            .unwrap_or(glam::DMat3::IDENTITY);
+        let q = self.report_frame(self.meta[i].dataset);
         let e = EulerDeg::new(reported[0], reported[1], reported[2]);
         Convention::REPORTED.to_matrix(e) * q.transpose()
     }
